@@ -1,0 +1,1 @@
+"""manip's built-in grasp databases (data; installed as ``manip_grasps``)."""

@@ -1,0 +1,3 @@
+from manipcli.cli.app import main
+
+main()

@@ -1,0 +1,304 @@
+"""The one config tree shared by every subcommand, and where each value came from.
+
+Sources, lowest priority first:
+
+1. built-in defaults (the pydantic models below);
+2. ``manip.toml`` in the working directory, or the file given by ``--config`` (a TOML
+   file, or a run file ``*.mcap`` whose recorded config is re-used);
+3. ``MANIP_…`` environment variables: ``MANIP_SEED=7``,
+   ``MANIP_EXECUTOR__WORKERS=4`` (``__`` separates levels);
+4. ``--set key.path=value`` overrides, in the order given;
+5. explicit command options (``--seed``, ``--runs-dir``, ``--workers``…).
+
+Values from environment variables and ``--set`` are read as TOML literals when they
+parse as one (``3``, ``0.5``, ``true``, ``[1, 2]``, ``"text"``) and as plain strings
+otherwise. Unknown keys are rejected with the closest valid key. Plugin sections live
+under ``plugins.<kind>.<name>`` and are validated by the plugin's own ``Config`` model
+when the plugin is used (and by ``manip config show``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from manipcli.errors import BadInput, closest
+
+ENV_PREFIX = "MANIP_"
+# Environment variables with the prefix that are not config keys.
+ENV_RESERVED = {"MANIP_CONFIG"}
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors, values are checked."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class RunsConfig(Section):
+    dir: Path = Field(Path("runs"), description="Folder that receives one MCAP run file per invocation.")
+    chunk_size: int = Field(
+        256 * 1024, gt=0, description="Bytes per MCAP chunk; a crash loses at most the chunk in progress."
+    )
+    compression: Literal["zstd", "lz4", "none"] = Field("zstd", description="Chunk compression.")
+
+
+class LibraryConfig(Section):
+    objects_path: list[Path] = Field(
+        [Path("objects")],
+        description="Folders searched for object models before the installed plugins' libraries.",
+    )
+    grasps_path: list[Path] = Field(
+        [Path("grasps")], description="Folders searched for grasp databases before the built-in ones."
+    )
+    objects_dir: Path = Field(Path("objects"), description="Where model-object writes new models.")
+    grasps_dir: Path = Field(Path("grasps"), description="Where record-grasp writes grasp databases.")
+
+
+class ExecutorConfig(Section):
+    name: str = Field("local", description="Executor plugin that runs independent trials.")
+    workers: int | None = Field(None, ge=1, description="Worker processes; default: the number of cores.")
+    scheduler: str | None = Field(
+        None, description="Dask scheduler address; default: start a local cluster on loopback."
+    )
+
+
+class SimConfig(Section):
+    timestep: float = Field(1.0 / 240.0, gt=0, description="Physics step in seconds.")
+    gravity: float = Field(-9.81, description="Vertical gravity in m/s².")
+    solver_iterations: int = Field(100, ge=1, description="Constraint solver iterations per step.")
+    lateral_friction: float = Field(0.9, ge=0, description="Friction coefficient of objects and fingers.")
+
+
+class ModelObjectConfig(Section):
+    density: float = Field(500.0, gt=0, description="Uniform density in kg/m³ when --mass is not given.")
+    sdf_resolution: float = Field(0.005, gt=0, description="Signed distance field voxel size in metres.")
+    sdf_padding: float = Field(0.03, ge=0, description="Margin of the distance field around the object.")
+    max_convex_hulls: int = Field(16, ge=1, description="Upper bound on the convex decomposition's parts.")
+    symmetry_tolerance: float = Field(
+        0.003, gt=0, description="Surface deviation (m) under which a rotation counts as a symmetry."
+    )
+    millimetre_threshold: float = Field(
+        3.0, gt=0, description="A mesh larger than this many metres is taken to be in millimetres."
+    )
+
+
+class GoalToleranceConfig(Section):
+    x: float = Field(0.01, gt=0, description="Goal region half-width along x (m).")
+    y: float = Field(0.01, gt=0, description="Goal region half-width along y (m).")
+    theta: float = Field(0.15, gt=0, description="Goal region half-width in yaw (rad).")
+
+
+class RecordGraspConfig(Section):
+    pregrasp_offset: float = Field(0.10, gt=0, description="Retreat of the pregrasp along the approach (m).")
+    postgrasp_lifts: list[float] = Field(
+        [0.05, 0.10, 0.15], description="Heights of the postgrasp lifts above the grasp (m)."
+    )
+    lift_height: float = Field(0.15, gt=0, description="How high --verify lifts the object (m).")
+    hold_seconds: float = Field(1.0, gt=0, description="How long a verified grasp must hold after lifting.")
+    friction_cone: float = Field(
+        0.35, gt=0, description="Antipodal sampling: friction coefficient of the contact cones."
+    )
+    goal_tolerance: GoalToleranceConfig = GoalToleranceConfig()
+
+
+class ManipConfig(Section):
+    """The root of the config tree."""
+
+    seed: int = Field(0, ge=0, description="Run seed; trial i draws from the generator of (seed, i).")
+    runs: RunsConfig = RunsConfig()
+    library: LibraryConfig = LibraryConfig()
+    executor: ExecutorConfig = ExecutorConfig()
+    sim: SimConfig = SimConfig()
+    model_object: ModelObjectConfig = ModelObjectConfig()
+    record_grasp: RecordGraspConfig = RecordGraspConfig()
+    plugins: dict[str, dict[str, dict[str, Any]]] = Field(
+        {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Resolution with provenance
+
+
+def _parse_literal(text: str) -> Any:
+    """A TOML literal if ``text`` is one, else the text itself."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _set_path(tree: dict, path: list[str], value: Any) -> None:
+    node = tree
+    for key in path[:-1]:
+        nxt = node.get(key)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            node[key] = nxt
+        node = nxt
+    node[path[-1]] = value
+
+
+def _leaves(tree: Any, prefix: str = "") -> dict[str, Any]:
+    """Dotted path → value of every leaf of a nested dict (non-empty dicts recurse)."""
+    if isinstance(tree, dict) and tree:
+        out: dict[str, Any] = {}
+        for key, value in tree.items():
+            out.update(_leaves(value, f"{prefix}.{key}" if prefix else str(key)))
+        return out
+    return {prefix: tree}
+
+
+def _merge(base: dict, layer: dict, sources: dict[str, str], label: str) -> None:
+    for path, value in _leaves(layer).items():
+        if not path:
+            continue
+        _set_path(base, path.split("."), value)
+        sources[path] = label
+
+
+def _model_at(path: list[str]) -> tuple[type[BaseModel] | None, str]:
+    """The section model that holds the last key of ``path``, and the dotted prefix."""
+    model: type[BaseModel] | None = ManipConfig
+    for key in path[:-1]:
+        if model is None or key not in model.model_fields:
+            return None, ""
+        ann = model.model_fields[key].annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+    return model, ".".join(path[:-1])
+
+
+def _describe_error(err: dict, sources: dict[str, str]) -> BadInput:
+    loc = [str(p) for p in err["loc"]]
+    dotted = ".".join(loc)
+    origin = sources.get(dotted) or next(
+        (s for p, s in sources.items() if p.startswith(dotted + ".")), "defaults"
+    )
+    if err["type"] == "extra_forbidden":
+        model, prefix = _model_at(loc)
+        near = closest(loc[-1], list(model.model_fields)) if model else None
+        fix = f"did you mean '{prefix + '.' if prefix else ''}{near}'?" if near else (
+            "see `manip config show` for the valid keys"
+        )
+        return BadInput(f"unknown config key '{dotted}' (from {origin})", fix)
+    return BadInput(
+        f"config key '{dotted}' (from {origin}): {err['msg']}", "correct the value (see `manip config show`)"
+    )
+
+
+class ResolvedConfig:
+    """A validated ``ManipConfig`` with the source of every value."""
+
+    def __init__(self, config: ManipConfig, sources: dict[str, str], raw: dict):
+        self.config = config
+        self.sources = sources
+        self.raw = raw
+
+    def source_of(self, dotted: str) -> str:
+        return self.sources.get(dotted, "default")
+
+    def as_dict(self) -> dict:
+        return self.config.model_dump(mode="json")
+
+    def to_json(self) -> str:
+        return json.dumps(self.as_dict(), sort_keys=True)
+
+    def plugin_config(self, kind: str, name: str, model: type[BaseModel]) -> BaseModel:
+        """Validate the section ``plugins.<kind>.<name>`` with the plugin's own model."""
+        section = self.config.plugins.get(kind, {}).get(name, {})
+        try:
+            return model.model_validate(section)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            loc = ["plugins", kind, name, *[str(p) for p in err["loc"]]]
+            dotted = ".".join(loc)
+            origin = self.sources.get(dotted, "config")
+            if err["type"] == "extra_forbidden":
+                near = closest(loc[-1], list(model.model_fields))
+                fix = f"did you mean 'plugins.{kind}.{name}.{near}'?" if near else (
+                    f"valid keys: {', '.join(model.model_fields) or 'none'}"
+                )
+                raise BadInput(f"unknown config key '{dotted}' (from {origin})", fix) from None
+            raise BadInput(f"config key '{dotted}' (from {origin}): {err['msg']}", "correct the value") from None
+
+
+def load_config_file(path: Path) -> tuple[dict, str]:
+    """The raw tree and source label of a TOML config file or a run file's recorded config."""
+    if not path.exists():
+        raise BadInput(f"config file {path} does not exist", "give an existing TOML or .mcap run file")
+    if path.suffix == ".mcap":
+        from manipcli.runs.reader import read_run
+
+        try:
+            run = read_run(path)
+        except BadInput:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any reader failure is the file's fault
+            raise BadInput(f"cannot read run file {path}: {exc}", "give a manip run file") from None
+        if run.config is None:
+            raise BadInput(f"run file {path} records no config", "give a run file written by manip")
+        return run.config, f"run:{path}"
+    try:
+        return tomllib.loads(path.read_text()), f"file:{path}"
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise BadInput(f"config file {path} is not valid TOML ({exc})", "fix the file's syntax") from None
+
+
+def parse_set(item: str) -> tuple[list[str], Any]:
+    if "=" not in item:
+        raise BadInput(f"--set '{item}' has no '='", "write --set key.path=value")
+    key, _, value = item.partition("=")
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise BadInput(f"--set '{item}' has an empty key", "write --set key.path=value")
+    return key.split("."), _parse_literal(value.strip())
+
+
+def resolve(
+    config_file: Path | None = None,
+    sets: list[str] | None = None,
+    options: dict[str, Any] | None = None,
+    env: dict[str, str] | None = None,
+    cwd: Path | None = None,
+) -> ResolvedConfig:
+    """Build the config from every source; raise ``BadInput`` naming the first bad value."""
+    env = os.environ if env is None else env
+    cwd = Path.cwd() if cwd is None else cwd
+    raw: dict = ManipConfig().model_dump(mode="json")
+    sources: dict[str, str] = {}
+
+    if config_file is None and (cwd / "manip.toml").exists():
+        config_file = cwd / "manip.toml"
+    if config_file is not None:
+        tree, label = load_config_file(Path(config_file))
+        _merge(raw, tree, sources, label)
+
+    for name in sorted(env):
+        if not name.startswith(ENV_PREFIX) or name in ENV_RESERVED:
+            continue
+        path = name[len(ENV_PREFIX):].lower().split("__")
+        _set_path(raw, path, _parse_literal(env[name]))
+        sources[".".join(path)] = f"env:{name}"
+
+    for item in sets or []:
+        path, value = parse_set(item)
+        _set_path(raw, path, value)
+        sources[".".join(path)] = "--set"
+
+    for dotted, value in (options or {}).items():
+        if value is None:
+            continue
+        _set_path(raw, dotted.split("."), value)
+        sources[dotted] = "option"
+
+    try:
+        config = ManipConfig.model_validate(raw)
+    except ValidationError as exc:
+        raise _describe_error(exc.errors()[0], sources) from None
+    return ResolvedConfig(config, sources, raw)

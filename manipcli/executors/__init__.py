@@ -1,0 +1,1 @@
+"""Deterministic trial loops over executor plugins (see ``trials``)."""
