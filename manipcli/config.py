@@ -302,3 +302,25 @@ def resolve(
     except ValidationError as exc:
         raise _describe_error(exc.errors()[0], sources) from None
     return ResolvedConfig(config, sources, raw)
+
+
+def reference_markdown() -> str:
+    """The table of every config key, its default and description (docs/config.md)."""
+
+    def rows(model: type[BaseModel], prefix: str = ""):
+        for name, field in model.model_fields.items():
+            ann = field.annotation
+            if isinstance(ann, type) and issubclass(ann, Section):
+                yield from rows(ann, f"{prefix}{name}.")
+                continue
+            default = field.get_default(call_default_factory=True)
+            if isinstance(default, BaseModel):
+                default = default.model_dump(mode="json")
+            default = json.dumps(default, default=str)
+            yield f"| `{prefix}{name}` | `{default}` | {field.description or ''} |"
+
+    return "\n".join(["| key | default | meaning |", "| --- | --- | --- |", *rows(ManipConfig)])
+
+
+if __name__ == "__main__":  # python -m manipcli.config > table for docs/config.md
+    print(reference_markdown())

@@ -1,0 +1,212 @@
+"""Distances to a triangle mesh: exact unsigned distance queries and the signed distance field.
+
+Unsigned distance (``SurfaceDistance``): the surface is covered by a barycentric grid of
+sample points no more than ``spacing`` apart, indexed in a k-d tree. The k nearest samples of
+a query name a few candidate triangles, and the exact point-triangle distance to those is the
+answer. A candidate set can miss the true closest triangle only if k samples of other
+triangles are nearer than the true closest triangle's nearest sample, so the error is bounded
+by the sample spacing and is zero in practice. This is an order of magnitude faster than an
+r-tree query per point (``trimesh.proximity``), which matters for a grid of ~10⁵ voxels.
+
+Sign: ray parity (``mesh.contains``, embree-backed when embreex is installed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+# Candidate samples per query; more rarely changes the answer, it only costs time.
+_K_CANDIDATES = 8
+# Upper bound on the surface samples of the k-d tree (memory and build time).
+_MAX_SAMPLES = 400_000
+
+
+@dataclass(frozen=True)
+class SignedDistanceField:
+    """A signed distance field on a regular grid, negative inside the object.
+
+    ``values[i, j, k]`` is the signed distance at ``origin + resolution * (i, j, k)``.
+    """
+
+    values: np.ndarray  # (nx, ny, nz) float32, metres
+    origin: np.ndarray  # (3,) float, position of values[0, 0, 0] in the object frame
+    resolution: float  # voxel size, metres
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(self.values.shape)  # type: ignore[return-value]
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float: the first and the last grid point."""
+        upper = self.origin + self.resolution * (np.array(self.values.shape) - 1)
+        return np.stack([self.origin, upper])
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance at ``points`` (n, 3) float -> (n,) float, trilinear interpolation.
+
+        Outside the grid the value is the boundary value at the nearest grid point plus the
+        distance to the grid box (an upper bound of the true distance, exact far away).
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        lo, hi = self.bounds
+        clamped = np.clip(points, lo, hi)
+        outside = np.linalg.norm(points - clamped, axis=1)
+        u = (clamped - self.origin) / self.resolution
+        n = np.array(self.values.shape)
+        i0 = np.clip(np.floor(u).astype(np.int64), 0, np.maximum(n - 2, 0))
+        f = np.clip(u - i0, 0.0, 1.0)
+        i1 = np.minimum(i0 + 1, n - 1)
+        v = self.values
+        out = np.zeros(len(points))
+        for dx in (0, 1):
+            wx = f[:, 0] if dx else 1.0 - f[:, 0]
+            ix = i1[:, 0] if dx else i0[:, 0]
+            for dy in (0, 1):
+                wy = f[:, 1] if dy else 1.0 - f[:, 1]
+                iy = i1[:, 1] if dy else i0[:, 1]
+                for dz in (0, 1):
+                    wz = f[:, 2] if dz else 1.0 - f[:, 2]
+                    iz = i1[:, 2] if dz else i0[:, 2]
+                    out += wx * wy * wz * v[ix, iy, iz]
+        return out + outside
+
+    def grid_points(self) -> np.ndarray:
+        """(nx, ny, nz, 3) float: the position of every value."""
+        axes = [self.origin[a] + self.resolution * np.arange(self.values.shape[a]) for a in range(3)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+
+    def save(self, path: Path) -> None:
+        """Write an uncompressed .npz (arrays only, loadable with allow_pickle=False)."""
+        with open(path, "wb") as fh:
+            np.savez(
+                fh,
+                values=self.values.astype(np.float32),
+                origin=np.asarray(self.origin, dtype=np.float64),
+                resolution=np.array(self.resolution, dtype=np.float64),
+            )
+
+    @classmethod
+    def load(cls, path: Path) -> SignedDistanceField:
+        """Read a file written by ``save``; raises ValueError (or OSError) when it is not one."""
+        with np.load(path, allow_pickle=False) as data:
+            missing = {"values", "origin", "resolution"} - set(data.files)
+            if missing:
+                raise ValueError(f"missing arrays {sorted(missing)}")
+            values = np.array(data["values"])
+            origin = np.array(data["origin"], dtype=float)
+            resolution = float(data["resolution"])
+        if values.ndim != 3 or values.dtype != np.float32 or min(values.shape) < 2:
+            raise ValueError(f"values must be a 3-D float32 grid, got {values.dtype} {values.shape}")
+        if origin.shape != (3,) or not np.isfinite(origin).all():
+            raise ValueError("origin must be 3 finite numbers")
+        if not (np.isfinite(resolution) and resolution > 0):
+            raise ValueError("resolution must be a positive number")
+        if not np.isfinite(values).all():
+            raise ValueError("values contain NaN or infinity")
+        return cls(values=values, origin=origin, resolution=resolution)
+
+
+def _triangle_grid(k: int) -> np.ndarray:
+    """(m, 3) float barycentric weights of a grid with k segments per triangle edge."""
+    i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
+    keep = i + j <= k
+    u = i[keep] / k
+    v = j[keep] / k
+    return np.column_stack([1.0 - u - v, u, v])
+
+
+def surface_samples(triangles: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points covering every triangle with gaps below ``spacing``.
+
+    triangles: (f, 3, 3) float. Returns points (s, 3) float and the index of the triangle
+    each point lies on, (s,) int.
+    """
+    edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
+    segments = np.maximum(np.ceil(edges / spacing).astype(np.int64), 1)
+    points, owners = [], []
+    for k in np.unique(segments):
+        idx = np.nonzero(segments == k)[0]
+        w = _triangle_grid(int(k))  # (m, 3)
+        pts = np.einsum("mj,fjc->fmc", w, triangles[idx])  # (f, m, 3)
+        points.append(pts.reshape(-1, 3))
+        owners.append(np.repeat(idx, len(w)))
+    return np.concatenate(points), np.concatenate(owners)
+
+
+def _sample_count(triangles: np.ndarray, spacing: float) -> int:
+    edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
+    k = np.maximum(np.ceil(edges / spacing), 1)
+    return int(((k + 1) * (k + 2) / 2).sum())
+
+
+class SurfaceDistance:
+    """Exact unsigned distance from points to a triangle mesh's surface.
+
+    ``spacing`` is the largest gap between the k-d tree's surface samples, the worst-case
+    error bound (see the module docstring); it grows if the mesh would need more than
+    ``_MAX_SAMPLES`` samples.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, spacing: float) -> None:
+        self.triangles = np.asarray(mesh.triangles, dtype=float)  # (f, 3, 3)
+        count = _sample_count(self.triangles, spacing)
+        if count > _MAX_SAMPLES:
+            spacing *= float(np.sqrt(count / _MAX_SAMPLES)) * 1.05
+        self.spacing = spacing
+        points, self._owner = surface_samples(self.triangles, spacing)
+        self._tree = cKDTree(points)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """(n, 3) float -> (n,) float distance to the surface, metres."""
+        points = np.asarray(points, dtype=float).reshape(-1, 3)
+        if len(points) == 0:
+            return np.zeros(0)
+        k = min(_K_CANDIDATES, len(self._owner))
+        _, idx = self._tree.query(points, k=k)
+        idx = idx.reshape(len(points), k)
+        tri = np.sort(self._owner[idx], axis=1)
+        # each (point, triangle) pair once: neighbouring samples often share a triangle
+        first = np.ones_like(tri, dtype=bool)
+        first[:, 1:] = tri[:, 1:] != tri[:, :-1]
+        rows = np.nonzero(first)[0]
+        tris = tri[first]
+        closest = trimesh.triangles.closest_point(self.triangles[tris], points[rows])
+        dist = np.linalg.norm(closest - points[rows], axis=1)
+        # rows is sorted, so each point's pairs are one contiguous run
+        starts = np.concatenate([[0], np.nonzero(np.diff(rows))[0] + 1])
+        return np.minimum.reduceat(dist, starts)
+
+
+def compute_sdf(
+    mesh: trimesh.Trimesh,
+    resolution: float,
+    padding: float,
+    distance: SurfaceDistance | None = None,
+    chunk: int = 200_000,
+) -> SignedDistanceField:
+    """Signed distance field of a watertight ``mesh`` over its bounds plus ``padding``.
+
+    The grid is centred on the bounding box and holds at least two points per axis.
+    ``distance`` reuses an existing ``SurfaceDistance`` of the same mesh.
+    """
+    if distance is None:
+        distance = SurfaceDistance(mesh, spacing=resolution / 4.0)
+    lo, hi = np.asarray(mesh.bounds, dtype=float)
+    span = (hi - lo) + 2.0 * padding
+    n = np.maximum(np.ceil(span / resolution).astype(np.int64) + 1, 2)
+    origin = (lo + hi) / 2.0 - resolution * (n - 1) / 2.0
+    field = SignedDistanceField(np.zeros(tuple(n), dtype=np.float32), origin, float(resolution))
+    points = field.grid_points().reshape(-1, 3)
+    values = np.empty(len(points))
+    for start in range(0, len(points), chunk):
+        part = points[start : start + chunk]
+        d = distance(part)
+        inside = mesh.contains(part)
+        values[start : start + chunk] = np.where(inside, -d, d)
+    return SignedDistanceField(values.reshape(tuple(n)).astype(np.float32), origin, float(resolution))
