@@ -249,7 +249,10 @@ class Executor(ABC):
 
     @abstractmethod
     def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
-        """Yield ``(position of the item, fn(item))`` as each finishes, in any order."""
+        """Yield ``(position of the item, fn(item))`` as each finishes, in any order.
+
+        A failing item is raised as ``manipcli.executors.run.TrialError(position, exc)``.
+        """
 
     def close(self) -> None:
         """Release workers (also called when the caller is interrupted)."""

@@ -82,6 +82,17 @@ def sleep_trial(trial: Trial) -> dict:
     return {"index": trial.index, "pid": os.getpid()}
 
 
+def crash_trial(trial: Trial) -> dict:
+    """Kill the process running it when ``trial.payload`` is true (``os._exit``), else
+    return at once: for tests of how an executor reports a dead worker. Never run it
+    in the caller's own process."""
+    import os
+
+    if trial.payload:
+        os._exit(3)
+    return {"index": trial.index}
+
+
 # ======================================================================================
 # shared class checks
 
@@ -98,7 +109,9 @@ def _positional_parameters(function: Any) -> list[inspect.Parameter]:
 def _check_class(cls: Any, interface: type) -> None:
     """What every plugin class must satisfy: interface, name, Config, signatures."""
     if not (isinstance(cls, type) and issubclass(cls, interface)):
-        raise AssertionError(f"{cls!r} is not a subclass of manipcli.extension_points.{interface.__name__}")
+        raise AssertionError(
+            f"{cls!r} is not a subclass of manipcli.extension_points.{interface.__name__}"
+        )
     missing = sorted(getattr(cls, "__abstractmethods__", ()))
     if missing:
         raise _fail(cls, f"abstract method(s) not implemented: {', '.join(missing)}")
@@ -107,8 +120,8 @@ def _check_class(cls: Any, interface: type) -> None:
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         raise _fail(
             cls,
-            f"name {name!r} must be the name users type: lowercase letters, digits, '.', '_' or '-' "
-            "(the entry-point name)",
+            f"name {name!r} must be the name users type (the entry-point name): "
+            "lowercase letters, digits, '.', '_' or '-'",
         )
 
     config_cls = getattr(cls, "Config", None)
@@ -123,7 +136,9 @@ def _check_class(cls: Any, interface: type) -> None:
     except ValidationError:
         pass
     else:
-        raise _fail(cls, "Config must reject unknown keys (model_config = ConfigDict(extra='forbid'))")
+        raise _fail(
+            cls, "Config must reject unknown keys (model_config = ConfigDict(extra='forbid'))"
+        )
 
     for method in sorted(getattr(interface, "__abstractmethods__", ())):
         wanted = _positional_parameters(getattr(interface, method))
@@ -141,7 +156,9 @@ def _construct(cls: type, **kwargs: Any) -> Any:
     try:
         instance = cls(config, **kwargs)
     except Exception as exc:
-        raise _fail(cls, f"{cls.__name__}(Config(), ...) raised {type(exc).__name__}: {exc}") from exc
+        raise _fail(
+            cls, f"{cls.__name__}(Config(), ...) raised {type(exc).__name__}: {exc}"
+        ) from exc
     if not isinstance(getattr(instance, "config", None), cls.Config):
         raise _fail(cls, "the constructor must keep its config as .config (call super().__init__)")
     return instance
@@ -155,11 +172,11 @@ class _PullLimit(Exception):
     """Raised by the check's lazy iterable when an executor consumes it eagerly."""
 
 
-def _lazy_trials(seed: int, limit: int, pulled: list[int]) -> Iterator[Trial]:
+def _lazy_trials(seed: int, limit: int) -> Iterator[Trial]:
+    """Trials 0, 1, ... that raise ``_PullLimit`` when asked for item ``limit``."""
     for index in itertools.count():
         if index >= limit:
             raise _PullLimit
-        pulled[0] = index + 1
         yield Trial(index=index, seed=seed)
 
 
@@ -169,7 +186,9 @@ def _collect(executor: Executor, trials: list[Trial], what: str) -> list[dict]:
     seen: dict[int, Any] = {}
     for pair in executor.map_unordered(conformance_trial, iter(trials)):
         if not (isinstance(pair, tuple) and len(pair) == 2):
-            raise _fail(cls, f"map_unordered must yield (position, result) pairs, got {pair!r} ({what})")
+            raise _fail(
+                cls, f"map_unordered must yield (position, result) pairs, got {pair!r} ({what})"
+            )
         position, result = pair
         if not isinstance(position, (int, np.integer)) or not 0 <= position < len(trials):
             raise _fail(cls, f"position {position!r} is not in 0..{len(trials) - 1} ({what})")
@@ -201,8 +220,7 @@ def check_executor(
     expected = [conformance_trial(t) for t in trials]
 
     unused = _construct(executor_cls, workers=1, **kwargs)
-    unused.close()
-    unused.close()
+    _close_twice(unused, "before any use")
 
     by_workers: dict[int, list[dict]] = {}
     for workers in (1, 2):
@@ -214,14 +232,16 @@ def check_executor(
                 bad = next(i for i, (a, b) in enumerate(zip(got, expected, strict=True)) if a != b)
                 raise _fail(
                     executor_cls,
-                    f"result at position {bad} differs from calling the function directly ({what}): "
-                    f"{got[bad]!r} != {expected[bad]!r}",
+                    f"result at position {bad} differs from calling the function directly "
+                    f"({what}): {got[bad]!r} != {expected[bad]!r}",
                 )
             by_workers[workers] = got
 
             again = _collect(executor, trials[:5], f"second run, {what}")
             if again != expected[:5]:
-                raise _fail(executor_cls, f"a second map_unordered on the same instance differs ({what})")
+                raise _fail(
+                    executor_cls, f"a second map_unordered on the same instance differs ({what})"
+                )
 
             if list(executor.map_unordered(conformance_trial, iter(()))) != []:
                 raise _fail(executor_cls, f"an empty iterable must yield nothing ({what})")
@@ -233,23 +253,29 @@ def check_executor(
             if after != expected[:3]:
                 raise _fail(executor_cls, f"results after a failed run differ ({what})")
         finally:
-            executor.close()
-        try:
-            executor.close()
-        except Exception as exc:
-            raise _fail(executor_cls, f"a second close() raised {type(exc).__name__}: {exc}") from exc
+            _close_twice(executor, f"after use, workers={workers}")
 
     if by_workers[1] != by_workers[2]:
         raise _fail(executor_cls, "results with 1 and 2 workers differ")
+
+
+def _close_twice(executor: Executor, what: str) -> None:
+    for attempt in ("first", "second"):
+        try:
+            executor.close()
+        except Exception as exc:
+            raise _fail(
+                type(executor), f"the {attempt} close() raised {type(exc).__name__}: {exc} ({what})"
+            ) from exc
 
 
 def _check_lazy(executor: Executor, seed: int, what: str) -> None:
     """Take 3 results from an endless-looking iterable, then abandon the iteration."""
     cls = type(executor)
     limit = 1000
-    pulled = [0]
-    stream = executor.map_unordered(conformance_trial, _lazy_trials(seed, limit, pulled))
+    stream: Any = None
     try:
+        stream = executor.map_unordered(conformance_trial, _lazy_trials(seed, limit))
         for taken, _ in enumerate(stream, start=1):
             if taken == 3:
                 break
@@ -273,9 +299,13 @@ def _check_failure(executor: Executor, seed: int, what: str) -> None:
             pass
     except TrialError as exc:
         if exc.position != 3:
-            raise _fail(cls, f"the failing item is at position 3, TrialError says {exc.position} ({what})")
+            raise _fail(
+                cls, f"the failing item is at position 3, TrialError says {exc.position} ({what})"
+            ) from exc
         if "asked to fail" not in str(exc):
-            raise _fail(cls, f"TrialError must carry the trial's own message, got {exc} ({what})")
+            raise _fail(
+                cls, f"TrialError must carry the trial's own message, got {exc} ({what})"
+            ) from exc
         return
     except Exception as exc:
         raise _fail(
@@ -307,7 +337,9 @@ def check_object_source(source_cls: type[ObjectSource]) -> None:
             if not folder.is_dir():
                 raise _fail(source_cls, f"{method}() lists {folder}, which is not a folder")
             files = (
-                sorted(folder.glob("*/model.toml")) if method == "object_dirs" else sorted(folder.glob("*.toml"))
+                sorted(folder.glob("*/model.toml"))
+                if method == "object_dirs"
+                else sorted(folder.glob("*.toml"))
             )
             for file in files:
                 _check_versioned_toml(source_cls, file)
@@ -371,7 +403,9 @@ def check_planner(planner_cls: type[Planner], *, seed: int = CHECK_SEED) -> None
     problem = detour_problem()
     result = _plan(planner, problem, seed)
     if result.path is None:
-        raise _fail(planner_cls, f"found no path for the detour problem within {problem.time_limit} s")
+        raise _fail(
+            planner_cls, f"found no path for the detour problem within {problem.time_limit} s"
+        )
     path = np.asarray(result.path, dtype=float)
     if path.ndim != 2 or path.shape[1] != 2 or len(path) < 2:
         raise _fail(planner_cls, f"path must be a (m, 2) array with m >= 2, got shape {path.shape}")
@@ -389,7 +423,9 @@ def check_planner(planner_cls: type[Planner], *, seed: int = CHECK_SEED) -> None
         raise _fail(planner_cls, "path leaves the bounds [lower, upper]")
     invalid = [i for i, q in enumerate(path) if not problem.is_valid(q)]
     if invalid:
-        raise _fail(planner_cls, f"waypoint {invalid[0]} {path[invalid[0]]} is invalid (in collision)")
+        raise _fail(
+            planner_cls, f"waypoint {invalid[0]} {path[invalid[0]]} is invalid (in collision)"
+        )
     steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
     if np.any(steps > 5 * problem.resolution):
         worst = int(np.argmax(steps))
@@ -414,7 +450,11 @@ def _plan(planner: Planner, problem: PlanningProblem, seed: int) -> PlanResult:
         raise _fail(cls, f"plan() raised {type(exc).__name__}: {exc}") from exc
     if not isinstance(result, PlanResult):
         raise _fail(cls, f"plan() must return a PlanResult, got {type(result).__name__}")
-    if not (isinstance(result.seconds, (int, float)) and np.isfinite(result.seconds) and result.seconds >= 0):
+    if not (
+        isinstance(result.seconds, (int, float))
+        and np.isfinite(result.seconds)
+        and result.seconds >= 0
+    ):
         raise _fail(cls, f"PlanResult.seconds must be a finite time >= 0, got {result.seconds!r}")
     return result
 
@@ -434,6 +474,8 @@ def check_task(task_cls: type[Task]) -> None:
     parameters = task_cls.parameters
     if not isinstance(parameters, tuple) or not parameters:
         raise _fail(task_cls, "parameters must be a non-empty tuple naming the components of p")
-    if not all(isinstance(p, str) and p for p in parameters) or len(set(parameters)) != len(parameters):
+    if not all(isinstance(p, str) and p for p in parameters) or len(set(parameters)) != len(
+        parameters
+    ):
         raise _fail(task_cls, f"parameters must be distinct non-empty names, got {parameters!r}")
     _construct(task_cls)

@@ -72,7 +72,7 @@ def run_trials(
     ``on_result(index, result)`` is called in this process as each trial finishes, in
     completion order. ``progress``: True shows a transient bar on stderr when stderr
     is a terminal; False shows none; a ``rich.progress.Progress`` (already started by
-    the caller) receives a task instead. Returns the results ordered by index.
+    the caller) receives a task, left in place when done. Returns the results ordered by index.
 
     A failing trial raises ``TrialError`` naming its index. On ``KeyboardInterrupt``
     the executor is closed (its workers stopped) and the interrupt re-raised; every
@@ -109,8 +109,6 @@ def run_trials(
         _close_stream(stream)
         if own_bar:
             bar.stop()
-        elif bar is not None:
-            bar.remove_task(task)
     missing = [i for i, ok in enumerate(done) if not ok]
     if missing:
         raise RuntimeError(
