@@ -53,15 +53,19 @@ def _check_attributes(hand_cls: type) -> Any:
     if not (isinstance(config_cls, type) and issubclass(config_cls, BaseModel)):
         raise _fail(hand_cls, "`Config` must be a pydantic BaseModel subclass")
     if config_cls.model_config.get("extra") != "forbid":
-        raise _fail(hand_cls, "`Config` must forbid extra keys: model_config = ConfigDict(extra='forbid')")
+        raise _fail(
+            hand_cls, "`Config` must forbid extra keys: model_config = ConfigDict(extra='forbid')"
+        )
     try:
         config = config_cls()
         config_cls.model_validate(config.model_dump())
     except Exception as exc:  # noqa: BLE001 - any failure means the defaults are unusable
         raise _fail(hand_cls, f"`Config()` defaults do not validate ({exc})") from None
     joints = hand_cls.finger_joints
-    if not isinstance(joints, tuple | list) or not joints or not all(
-        isinstance(j, str) and j for j in joints
+    if (
+        not isinstance(joints, tuple | list)
+        or not joints
+        or not all(isinstance(j, str) and j for j in joints)
     ):
         raise _fail(hand_cls, "`finger_joints` must be a non-empty tuple of joint names")
     if len(set(joints)) != len(joints):
@@ -71,7 +75,9 @@ def _check_attributes(hand_cls: type) -> Any:
         if not isinstance(value, int | float) or not np.isfinite(value) or value <= 0:
             raise _fail(hand_cls, f"`{attr}` must be a finite number > 0 (m), got {value!r}")
     if hand_cls.max_opening > 0.5 or hand_cls.finger_depth > 0.5:
-        raise _fail(hand_cls, "`max_opening` and `finger_depth` are in metres; got values over 0.5 m")
+        raise _fail(
+            hand_cls, "`max_opening` and `finger_depth` are in metres; got values over 0.5 m"
+        )
     try:
         hand = hand_cls(config)
     except Exception as exc:  # noqa: BLE001
@@ -115,7 +121,8 @@ def _check_pose_and_move(hand_cls: type, hand: Any, sim_config: SimConfig) -> No
         if dp > _POS_TOL or dr > _ROT_TOL:
             raise _fail(
                 hand_cls,
-                f"the hand does not hold its pose: {dp * 1000:.1f} mm / {dr:.3f} rad off after 0.5 s",
+                f"the hand does not hold its pose: {dp * 1000:.1f} mm / {dr:.3f} rad off "
+                "after 0.5 s",
             )
         T_goal = _T_SPAWN @ T_from_xyz_rpy([0.03, -0.02, 0.04], [0.1, -0.15, 0.2])
         hand.move_to(world, state, T_goal)
@@ -124,7 +131,8 @@ def _check_pose_and_move(hand_cls: type, hand: Any, sim_config: SimConfig) -> No
         if dp > _POS_TOL or dr > _ROT_TOL:
             raise _fail(
                 hand_cls,
-                f"move_to does not reach its target: {dp * 1000:.1f} mm / {dr:.3f} rad off after 1 s",
+                f"move_to does not reach its target: {dp * 1000:.1f} mm / {dr:.3f} rad off "
+                "after 1 s",
             )
 
 
@@ -152,14 +160,19 @@ def _check_close_on_nothing(hand_cls: type, hand: Any, sim_config: SimConfig) ->
             f"closing on nothing is not monotonic: step {worst} moves the fingers back "
             f"({steps[worst] * direction})",
         )
-    tail = trace[-world_steps(sim_config, 0.2):]
-    if np.max(np.ptp(tail, axis=0)) > 1e-4:
+    tail = trace[-max(1, round(0.2 / sim_config.timestep)) :]
+    if np.max(np.ptp(tail, axis=0)) > _still_tol(float(np.linalg.norm(span))):
         raise _fail(hand_cls, "the fingers still move 2 s after close() on nothing")
     return e_open, e_closed
 
 
-def world_steps(sim_config: SimConfig, seconds: float) -> int:
-    return max(1, int(round(seconds / sim_config.timestep)))
+def _still_tol(span: float) -> float:
+    """Largest encoder change over 0.2 s of fingers that count as stopped.
+
+    Contacts under the grasp force jitter by a fraction of a millimetre in pybullet;
+    moving fingers cover centimetres in 0.2 s.
+    """
+    return max(5e-4, 0.02 * span)
 
 
 def _check_close_on_box(
@@ -181,7 +194,8 @@ def _check_close_on_box(
                 f"the open hand overlaps a {width:.3f} m box placed at finger_depth between the "
                 "fingers: check max_opening and finger_depth",
             )
-        hold = world.add_fixed_constraint(box, T_world_box, 200.0)
+        # held in place while the fingers close, softly, so that it can centre itself
+        hold = world.add_fixed_constraint(box, T_world_box, 20.0)
         hand.close(world, state)
         trace = _record_fingers(hand_cls, hand, world, state, 2.0)
         e_box = trace[-1]
@@ -193,7 +207,7 @@ def _check_close_on_box(
                 hand_cls,
                 f"closed on a box, the encoders read {e_box}, as if closed on nothing ({e_empty})",
             )
-        if np.max(np.ptp(trace[-world.steps_for(0.2):], axis=0)) > 1e-4:
+        if np.max(np.ptp(trace[-world.steps_for(0.2) :], axis=0)) > _still_tol(span=empty_span):
             raise _fail(hand_cls, "the fingers keep moving 2 s after closing on a box")
         world.remove_constraint(hold)
         world.step(world.steps_for(0.2))

@@ -112,65 +112,106 @@ class SignedDistanceField:
         return cls(values=values, origin=origin, resolution=resolution)
 
 
-def _triangle_grid(k: int) -> np.ndarray:
-    """(m, 3) float barycentric weights of a grid with k segments per triangle edge."""
-    i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
-    keep = i + j <= k
-    u = i[keep] / k
-    v = j[keep] / k
-    return np.column_stack([1.0 - u - v, u, v])
-
-
 def surface_samples(triangles: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points covering every triangle with gaps below ``spacing``.
+    """Points covering every triangle, no surface point farther than ~``spacing`` from one.
 
-    triangles: (f, 3, 3) float. Returns points (s, 3) float and the index of the triangle
-    each point lies on, (s,) int.
+    Each triangle gets a parallelogram grid spanned by the two edges at the vertex opposite
+    its longest edge (so slivers get few points), cut to the triangle, plus points along that
+    longest edge. triangles: (f, 3, 3) float. Returns points (s, 3) float and the index of the
+    triangle each lies on, (s,) int.
     """
-    edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
-    segments = np.maximum(np.ceil(edges / spacing).astype(np.int64), 1)
-    points, owners = [], []
-    for k in np.unique(segments):
-        idx = np.nonzero(segments == k)[0]
-        w = _triangle_grid(int(k))  # (m, 3)
-        pts = np.einsum("mj,fjc->fmc", w, triangles[idx])  # (f, m, 3)
-        points.append(pts.reshape(-1, 3))
-        owners.append(np.repeat(idx, len(w)))
-    return np.concatenate(points), np.concatenate(owners)
+    tri = np.asarray(triangles, dtype=float)
+    f = len(tri)
+    # edge j is opposite vertex j
+    lengths = np.stack(
+        [np.linalg.norm(tri[:, (j + 2) % 3] - tri[:, (j + 1) % 3], axis=1) for j in range(3)], axis=1
+    )
+    apex = np.argmax(lengths, axis=1)
+    rows = np.arange(f)
+    a = tri[rows, apex]
+    b = tri[rows, (apex + 1) % 3]
+    c = tri[rows, (apex + 2) % 3]
+    e1, e2 = b - a, c - a
+    n1 = np.maximum(np.ceil(np.linalg.norm(e1, axis=1) / spacing), 1).astype(np.int64)
+    n2 = np.maximum(np.ceil(np.linalg.norm(e2, axis=1) / spacing), 1).astype(np.int64)
+    n3 = np.maximum(np.ceil(lengths[rows, apex] / spacing), 1).astype(np.int64)
+    # grid (i, j), 0 <= i <= n1, 0 <= j <= n2, kept where i/n1 + j/n2 <= 1 (integer test)
+    m = (n1 + 1) * (n2 + 1)
+    owner = np.repeat(rows, m)
+    local = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
+    i = local // (n2[owner] + 1)
+    j = local % (n2[owner] + 1)
+    keep = i * n2[owner] + j * n1[owner] <= n1[owner] * n2[owner]
+    owner, i, j = owner[keep], i[keep], j[keep]
+    grid = (
+        a[owner]
+        + (i / n1[owner])[:, None] * e1[owner]
+        + (j / n2[owner])[:, None] * e2[owner]
+    )
+    # the longest edge b-c, which the cut grid only touches at its ends
+    owner3 = np.repeat(rows, n3 + 1)
+    t = (np.arange(int((n3 + 1).sum())) - np.repeat(np.cumsum(n3 + 1) - (n3 + 1), n3 + 1)) / n3[owner3]
+    edge = b[owner3] + t[:, None] * (c - b)[owner3]
+    return np.concatenate([grid, edge]), np.concatenate([owner, owner3])
 
 
-def _sample_count(triangles: np.ndarray, spacing: float) -> int:
-    edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
-    k = np.maximum(np.ceil(edges / spacing), 1)
-    return int(((k + 1) * (k + 2) / 2).sum())
+# A query uses the finest sample level whose spacing is at least its distance / _RATIO:
+# k-d tree searches slow down as the distance grows relative to the sample spacing (the
+# search ball meets more and more cells), while the exact refinement keeps the answer
+# independent of the spacing in practice.
+_RATIO = 6.0
+_LEVEL_STEP = 4.0
+_MIN_COARSE = 2000
 
 
 class SurfaceDistance:
     """Exact unsigned distance from points to a triangle mesh's surface.
 
-    ``spacing`` is the largest gap between the k-d tree's surface samples, the worst-case
-    error bound (see the module docstring); it grows if the mesh would need more than
-    ``_MAX_SAMPLES`` samples.
+    ``spacing`` is the gap between the finest level's surface samples, the worst-case error
+    bound near the surface (see the module docstring); coarser levels, used for points far
+    from the surface, have gaps of at most a ``1/_RATIO`` of the distance. The spacing grows
+    if the mesh would need more than ``_MAX_SAMPLES`` samples.
     """
 
     def __init__(self, mesh: trimesh.Trimesh, spacing: float) -> None:
         self.triangles = np.asarray(mesh.triangles, dtype=float)  # (f, 3, 3)
-        count = _sample_count(self.triangles, spacing)
-        if count > _MAX_SAMPLES:
-            spacing *= float(np.sqrt(count / _MAX_SAMPLES)) * 1.05
+        area = float(mesh.area)
+        # about one sample per spacing² of area, plus the edges
+        if area / spacing**2 > _MAX_SAMPLES:
+            spacing = float(np.sqrt(area / _MAX_SAMPLES))
         self.spacing = spacing
-        points, self._owner = surface_samples(self.triangles, spacing)
-        self._tree = cKDTree(points)
+        self._levels: list[tuple[float, cKDTree, np.ndarray]] = []
+        s = spacing
+        while True:
+            points, owner = surface_samples(self.triangles, s)
+            self._levels.append((s, cKDTree(points), owner))
+            if len(points) <= _MIN_COARSE or len(points) <= 3 * len(self.triangles):
+                break
+            s *= _LEVEL_STEP
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) float -> (n,) float distance to the surface, metres."""
         points = np.asarray(points, dtype=float).reshape(-1, 3)
+        out = np.empty(len(points))
         if len(points) == 0:
-            return np.zeros(0)
-        k = min(_K_CANDIDATES, len(self._owner))
-        _, idx = self._tree.query(points, k=k)
+            return out
+        coarse_spacing, coarse_tree, _ = self._levels[-1]
+        estimate, _ = coarse_tree.query(points, k=1, workers=-1)
+        spacings = np.array([lv[0] for lv in self._levels])
+        # finest level L with spacing_L * _RATIO >= estimate
+        level = np.searchsorted(spacings * _RATIO, estimate, side="left")
+        level = np.minimum(level, len(self._levels) - 1)
+        for L, (_, tree, owner) in enumerate(self._levels):
+            sel = np.nonzero(level == L)[0]
+            if len(sel):
+                out[sel] = self._refine(points[sel], tree, owner)
+        return out
+
+    def _refine(self, points: np.ndarray, tree: cKDTree, owner: np.ndarray) -> np.ndarray:
+        k = min(_K_CANDIDATES, len(owner))
+        _, idx = tree.query(points, k=k, workers=-1)
         idx = idx.reshape(len(points), k)
-        tri = np.sort(self._owner[idx], axis=1)
+        tri = np.sort(owner[idx], axis=1)
         # each (point, triangle) pair once: neighbouring samples often share a triangle
         first = np.ones_like(tri, dtype=bool)
         first[:, 1:] = tri[:, 1:] != tri[:, :-1]

@@ -34,6 +34,8 @@ from manipcli.config import SimConfig
 from manipcli.transforms import R_from_quat_wxyz, inv, quat_wxyz_from_R
 
 if TYPE_CHECKING:
+    from typing import Self
+
     from manipcli.objects.model import ObjectModel
 
 _PB: Any = None  # the pybullet module, imported on first use (quietly)
@@ -165,7 +167,7 @@ class World:
             with contextlib.suppress(Exception):
                 self.client.disconnect()
 
-    def __enter__(self) -> World:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -187,7 +189,7 @@ class World:
 
     def steps_for(self, seconds: float) -> int:
         """Number of timesteps covering ``seconds`` (at least 1)."""
-        return max(1, int(round(seconds / self.config.timestep)))
+        return max(1, round(seconds / self.config.timestep))
 
     # ---------------------------------------------------------------- bodies
 
@@ -232,16 +234,17 @@ class World:
         pos, orn = _pb_from_T(T_world_base)
         with quiet_fds((1,)):  # pybullet prints URDF parser remarks to stdout
             body = self.client.loadURDF(
-                str(path), pos, orn, useFixedBase=bool(fixed),
+                str(path),
+                pos,
+                orn,
+                useFixedBase=bool(fixed),
                 flags=int(flags) | self.pb.URDF_USE_INERTIA_FROM_FILE,
             )
         if body < 0:
             raise RuntimeError(f"pybullet could not load {path}")
         return self._register(body)
 
-    def load_object(
-        self, model: ObjectModel, T_world_obj: np.ndarray, fixed: bool = False
-    ) -> int:
+    def load_object(self, model: ObjectModel, T_world_obj: np.ndarray, fixed: bool = False) -> int:
         """Load an object model (its ``model.urdf``) at ``T_world_obj``; body id.
 
         Every link gets ``config.lateral_friction``.
@@ -254,9 +257,7 @@ class World:
         self.client.removeBody(body)
         self._inertial.pop(body, None)
 
-    def set_friction(
-        self, body: int, lateral: float, links: Sequence[int] | None = None
-    ) -> None:
+    def set_friction(self, body: int, lateral: float, links: Sequence[int] | None = None) -> None:
         """Set the lateral friction coefficient of ``links`` of ``body`` (default: base)."""
         for link in links if links is not None else [-1]:
             self.client.changeDynamics(body, link, lateralFriction=float(lateral))
@@ -275,7 +276,9 @@ class World:
         pos, orn = self.client.getBasePositionAndOrientation(body)
         return _T_from_pb(pos, orn) @ inv(self._inertial[body])
 
-    def set_body_pose(self, body: int, T_world_body: np.ndarray, zero_velocity: bool = True) -> None:
+    def set_body_pose(
+        self, body: int, T_world_body: np.ndarray, zero_velocity: bool = True
+    ) -> None:
         """Teleport the base link frame to ``T_world_body`` (and stop it by default)."""
         pos, orn = _pb_from_T(np.asarray(T_world_body) @ self._inertial[body])
         self.client.resetBasePositionAndOrientation(body, pos, orn)
@@ -313,9 +316,16 @@ class World:
         com_pos, com_orn = _pb_from_T(inv(self._inertial[body]))  # T_com_link
         pos, orn = _pb_from_T(T_world_body)
         cid = self.client.createConstraint(
-            body, -1, -1, -1, self.pb.JOINT_FIXED, [0.0, 0.0, 0.0],
-            parentFramePosition=com_pos, childFramePosition=pos,
-            parentFrameOrientation=com_orn, childFrameOrientation=orn,
+            body,
+            -1,
+            -1,
+            -1,
+            self.pb.JOINT_FIXED,
+            [0.0, 0.0, 0.0],
+            parentFramePosition=com_pos,
+            childFramePosition=pos,
+            parentFrameOrientation=com_orn,
+            childFrameOrientation=orn,
         )
         self.client.changeConstraint(cid, maxForce=float(max_force))
         return cid
@@ -339,8 +349,13 @@ class World:
             info = self.client.getJointInfo(body, i)
             out.append(
                 JointInfo(
-                    index=i, name=info[1].decode(), link_name=info[12].decode(), type=info[2],
-                    lower=float(info[8]), upper=float(info[9]), max_force=float(info[10]),
+                    index=i,
+                    name=info[1].decode(),
+                    link_name=info[12].decode(),
+                    type=info[2],
+                    lower=float(info[8]),
+                    upper=float(info[9]),
+                    max_force=float(info[10]),
                     max_velocity=float(info[11]),
                 )
             )
@@ -391,11 +406,15 @@ class World:
     def _contacts(self, points: Sequence[tuple]) -> list[Contact]:
         return [
             Contact(
-                body_a=p[1], body_b=p[2], link_a=p[3], link_b=p[4],
+                body_a=p[1],
+                body_b=p[2],
+                link_a=p[3],
+                link_b=p[4],
                 position_on_a=np.asarray(p[5], dtype=float),
                 position_on_b=np.asarray(p[6], dtype=float),
                 normal_on_b=np.asarray(p[7], dtype=float),
-                distance=float(p[8]), normal_force=float(p[9]),
+                distance=float(p[8]),
+                normal_force=float(p[9]),
             )
             for p in points
         ]
