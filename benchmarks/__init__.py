@@ -24,7 +24,9 @@ class Figure:
 FIGURES: dict[str, Figure] = {}
 
 
-def figure(name: str, unit: str, repeat: int = 5) -> Callable[[Callable[[], float]], Callable[[], float]]:
+def figure(
+    name: str, unit: str, repeat: int = 5
+) -> Callable[[Callable[[], float]], Callable[[], float]]:
     """Register ``fn() -> value`` as the benchmark figure ``name`` (median of ``repeat``)."""
 
     def register(fn: Callable[[], float]) -> Callable[[], float]:

@@ -7,16 +7,25 @@ import json
 import statistics
 import sys
 
-from benchmarks import FIGURES
-from benchmarks import spine  # noqa: F401  (registers its figures)
+from benchmarks import (
+    FIGURES,
+    spine,  # noqa: F401  (registers its figures)
+)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    parser.add_argument("--only", action="append", default=[], metavar="NAME",
-                        help="run only this figure (repeatable)")
-    parser.add_argument("--repeat", type=int, default=None, help="override each figure's repeat count")
+    parser.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="run only this figure (repeatable)",
+    )
+    parser.add_argument(
+        "--repeat", type=int, default=None, help="override each figure's repeat count"
+    )
     parser.add_argument("--list", action="store_true", help="list the figures and exit")
     args = parser.parse_args(argv)
     if args.list:
@@ -25,7 +34,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     unknown = [n for n in args.only if n not in FIGURES]
     if unknown:
-        print(f"error: unknown figure {unknown[0]!r}; choose from: {', '.join(FIGURES)}", file=sys.stderr)
+        print(
+            f"error: unknown figure {unknown[0]!r}; choose from: {', '.join(FIGURES)}",
+            file=sys.stderr,
+        )
         return 2
     out = {}
     for f in FIGURES.values():

@@ -37,8 +37,12 @@ def model_object_drill() -> float:
 
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
-        build_model("drill", composite_file=REPO / "objects" / "drill" / "source.toml",
-                    out_root=Path(tmp), config=ModelObjectConfig())
+        build_model(
+            "drill",
+            composite_file=REPO / "objects" / "drill" / "source.toml",
+            out_root=Path(tmp),
+            config=ModelObjectConfig(),
+        )
         return time.perf_counter() - t
 
 

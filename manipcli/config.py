@@ -41,9 +41,13 @@ class Section(BaseModel):
 
 
 class RunsConfig(Section):
-    dir: Path = Field(Path("runs"), description="Folder that receives one MCAP run file per invocation.")
+    dir: Path = Field(
+        Path("runs"), description="Folder that receives one MCAP run file per invocation."
+    )
     chunk_size: int = Field(
-        256 * 1024, gt=0, description="Bytes per MCAP chunk; a crash loses at most the chunk in progress."
+        256 * 1024,
+        gt=0,
+        description="Bytes per MCAP chunk; a crash loses at most the chunk in progress.",
     )
     compression: Literal["zstd", "lz4", "none"] = Field("zstd", description="Chunk compression.")
 
@@ -54,15 +58,20 @@ class LibraryConfig(Section):
         description="Folders searched for object models before the installed plugins' libraries.",
     )
     grasps_path: list[Path] = Field(
-        [Path("grasps")], description="Folders searched for grasp databases before the built-in ones."
+        [Path("grasps")],
+        description="Folders searched for grasp databases before the built-in ones.",
     )
     objects_dir: Path = Field(Path("objects"), description="Where model-object writes new models.")
-    grasps_dir: Path = Field(Path("grasps"), description="Where record-grasp writes grasp databases.")
+    grasps_dir: Path = Field(
+        Path("grasps"), description="Where record-grasp writes grasp databases."
+    )
 
 
 class ExecutorConfig(Section):
     name: str = Field("local", description="Executor plugin that runs independent trials.")
-    workers: int | None = Field(None, ge=1, description="Worker processes; default: the number of cores.")
+    workers: int | None = Field(
+        None, ge=1, description="Worker processes; default: the number of cores."
+    )
     scheduler: str | None = Field(
         None, description="Dask scheduler address; default: start a local cluster on loopback."
     )
@@ -72,16 +81,28 @@ class SimConfig(Section):
     timestep: float = Field(1.0 / 240.0, gt=0, description="Physics step in seconds.")
     gravity: float = Field(-9.81, description="Vertical gravity in m/s².")
     solver_iterations: int = Field(100, ge=1, description="Constraint solver iterations per step.")
-    lateral_friction: float = Field(0.9, ge=0, description="Friction coefficient of objects and fingers.")
+    lateral_friction: float = Field(
+        0.9, ge=0, description="Friction coefficient of objects and fingers."
+    )
 
 
 class ModelObjectConfig(Section):
-    density: float = Field(500.0, gt=0, description="Uniform density in kg/m³ when --mass is not given.")
-    sdf_resolution: float = Field(0.005, gt=0, description="Signed distance field voxel size in metres.")
-    sdf_padding: float = Field(0.03, ge=0, description="Margin of the distance field around the object.")
-    max_convex_hulls: int = Field(16, ge=1, description="Upper bound on the convex decomposition's parts.")
+    density: float = Field(
+        500.0, gt=0, description="Uniform density in kg/m³ when --mass is not given."
+    )
+    sdf_resolution: float = Field(
+        0.005, gt=0, description="Signed distance field voxel size in metres."
+    )
+    sdf_padding: float = Field(
+        0.03, ge=0, description="Margin of the distance field around the object."
+    )
+    max_convex_hulls: int = Field(
+        16, ge=1, description="Upper bound on the convex decomposition's parts."
+    )
     symmetry_tolerance: float = Field(
-        0.003, gt=0, description="Surface deviation (m) under which a rotation counts as a symmetry."
+        0.003,
+        gt=0,
+        description="Surface deviation (m) under which a rotation counts as a symmetry.",
     )
     millimetre_threshold: float = Field(
         3.0, gt=0, description="A mesh larger than this many metres is taken to be in millimetres."
@@ -95,12 +116,16 @@ class GoalToleranceConfig(Section):
 
 
 class RecordGraspConfig(Section):
-    pregrasp_offset: float = Field(0.10, gt=0, description="Retreat of the pregrasp along the approach (m).")
+    pregrasp_offset: float = Field(
+        0.10, gt=0, description="Retreat of the pregrasp along the approach (m)."
+    )
     postgrasp_lifts: list[float] = Field(
         [0.05, 0.10, 0.15], description="Heights of the postgrasp lifts above the grasp (m)."
     )
     lift_height: float = Field(0.15, gt=0, description="How high --verify lifts the object (m).")
-    hold_seconds: float = Field(1.0, gt=0, description="How long a verified grasp must hold after lifting.")
+    hold_seconds: float = Field(
+        1.0, gt=0, description="How long a verified grasp must hold after lifting."
+    )
     friction_cone: float = Field(
         0.35, gt=0, description="Antipodal sampling: friction coefficient of the contact cones."
     )
@@ -110,7 +135,9 @@ class RecordGraspConfig(Section):
 class ManipConfig(Section):
     """The root of the config tree."""
 
-    seed: int = Field(0, ge=0, description="Run seed; trial i draws from the generator of (seed, i).")
+    seed: int = Field(
+        0, ge=0, description="Run seed; trial i draws from the generator of (seed, i)."
+    )
     runs: RunsConfig = RunsConfig()
     library: LibraryConfig = LibraryConfig()
     executor: ExecutorConfig = ExecutorConfig()
@@ -183,12 +210,15 @@ def _describe_error(err: dict, sources: dict[str, str]) -> BadInput:
     if err["type"] == "extra_forbidden":
         model, prefix = _model_at(loc)
         near = closest(loc[-1], list(model.model_fields)) if model else None
-        fix = f"did you mean '{prefix + '.' if prefix else ''}{near}'?" if near else (
-            "see `manip config show` for the valid keys"
+        fix = (
+            f"did you mean '{prefix + '.' if prefix else ''}{near}'?"
+            if near
+            else ("see `manip config show` for the valid keys")
         )
         return BadInput(f"unknown config key '{dotted}' (from {origin})", fix)
     return BadInput(
-        f"config key '{dotted}' (from {origin}): {err['msg']}", "correct the value (see `manip config show`)"
+        f"config key '{dotted}' (from {origin}): {err['msg']}",
+        "correct the value (see `manip config show`)",
     )
 
 
@@ -221,17 +251,23 @@ class ResolvedConfig:
             origin = self.sources.get(dotted, "config")
             if err["type"] == "extra_forbidden":
                 near = closest(loc[-1], list(model.model_fields))
-                fix = f"did you mean 'plugins.{kind}.{name}.{near}'?" if near else (
-                    f"valid keys: {', '.join(model.model_fields) or 'none'}"
+                fix = (
+                    f"did you mean 'plugins.{kind}.{name}.{near}'?"
+                    if near
+                    else (f"valid keys: {', '.join(model.model_fields) or 'none'}")
                 )
                 raise BadInput(f"unknown config key '{dotted}' (from {origin})", fix) from None
-            raise BadInput(f"config key '{dotted}' (from {origin}): {err['msg']}", "correct the value") from None
+            raise BadInput(
+                f"config key '{dotted}' (from {origin}): {err['msg']}", "correct the value"
+            ) from None
 
 
 def load_config_file(path: Path) -> tuple[dict, str]:
     """The raw tree and source label of a TOML config file or a run file's recorded config."""
     if not path.exists():
-        raise BadInput(f"config file {path} does not exist", "give an existing TOML or .mcap run file")
+        raise BadInput(
+            f"config file {path} does not exist", "give an existing TOML or .mcap run file"
+        )
     if path.suffix == ".mcap":
         from manipcli.runs.reader import read_run
 
@@ -247,7 +283,9 @@ def load_config_file(path: Path) -> tuple[dict, str]:
     try:
         return tomllib.loads(path.read_text()), f"file:{path}"
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise BadInput(f"config file {path} is not valid TOML ({exc})", "fix the file's syntax") from None
+        raise BadInput(
+            f"config file {path} is not valid TOML ({exc})", "fix the file's syntax"
+        ) from None
 
 
 def parse_set(item: str) -> tuple[list[str], Any]:
@@ -282,7 +320,7 @@ def resolve(
     for name in sorted(env):
         if not name.startswith(ENV_PREFIX) or name in ENV_RESERVED:
             continue
-        path = name[len(ENV_PREFIX):].lower().split("__")
+        path = name[len(ENV_PREFIX) :].lower().split("__")
         _set_path(raw, path, _parse_literal(env[name]))
         sources[".".join(path)] = f"env:{name}"
 

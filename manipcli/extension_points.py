@@ -98,7 +98,9 @@ class Hand(ABC):
         """Set the hand's target pose; the world's steps move it there (kinematic drive)."""
 
     @abstractmethod
-    def open(self, world: World, state: HandState, preshape: dict[str, float] | None = None) -> None:
+    def open(
+        self, world: World, state: HandState, preshape: dict[str, float] | None = None
+    ) -> None:
         """Command the fingers open (or to a preshape: joint name → position)."""
 
     @abstractmethod
@@ -241,20 +243,25 @@ class Executor(ABC):
     Config: ClassVar[type[BaseModel]] = NoConfig
 
     def __init__(
-        self, config: BaseModel | None = None, workers: int | None = None, scheduler: str | None = None
+        self,
+        config: BaseModel | None = None,
+        workers: int | None = None,
+        scheduler: str | None = None,
     ) -> None:
         self.config = config if config is not None else self.Config()
         self.workers = workers
         self.scheduler = scheduler
 
     @abstractmethod
-    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
+    def map_unordered(
+        self, fn: Callable[[Any], Any], items: Iterable[Any]
+    ) -> Iterator[tuple[int, Any]]:
         """Yield ``(position of the item, fn(item))`` as each finishes, in any order.
 
         A failing item is raised as ``manipcli.executors.run.TrialError(position, exc)``.
         """
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook: executors without workers skip it
         """Release workers (also called when the caller is interrupted)."""
 
     def __enter__(self) -> Executor:
@@ -268,23 +275,38 @@ EXTENSION_POINTS: dict[str, ExtensionPoint] = {
     point.kind: point
     for point in [
         ExtensionPoint(
-            "hands", "manip.hands", Hand, "manipcli.testing:check_hand",
+            "hands",
+            "manip.hands",
+            Hand,
+            "manipcli.testing:check_hand",
             "A hand: URDF, finger drive and sensors, spawned in a World.",
         ),
         ExtensionPoint(
-            "objects", "manip.objects", ObjectSource, "manipcli.testing:check_object_source",
+            "objects",
+            "manip.objects",
+            ObjectSource,
+            "manipcli.testing:check_object_source",
             "A library of object models that names resolve against.",
         ),
         ExtensionPoint(
-            "planners", "manip.planners", Planner, "manipcli.testing:check_planner",
+            "planners",
+            "manip.planners",
+            Planner,
+            "manipcli.testing:check_planner",
             "A motion planner answering PlanningProblems.",
         ),
         ExtensionPoint(
-            "tasks", "manip.tasks", Task, "manipcli.testing:check_task",
+            "tasks",
+            "manip.tasks",
+            Task,
+            "manipcli.testing:check_task",
             "A post-grasp task: scene, parameterised action, success test.",
         ),
         ExtensionPoint(
-            "executors", "manip.executors", Executor, "manipcli.testing:check_executor",
+            "executors",
+            "manip.executors",
+            Executor,
+            "manipcli.testing:check_executor",
             "Runs independent trials, locally or on a cluster.",
         ),
     ]

@@ -64,11 +64,9 @@ def find_object_dir(name: str, resolved: ResolvedConfig) -> Path:
 
 def unknown_object(name: str, resolved: ResolvedConfig) -> BadInput:
     err = unknown("object", name, object_names(resolved))
-    return BadInput(
-        err.problem,
-        (err.fix + "; " if err.fix and "did you mean" in err.fix else "")
-        + f"model it first with `manip model-object {name} --mesh FILE` (or --primitive/--composite)",
-    )
+    hint = err.fix + "; " if err.fix and "did you mean" in err.fix else ""
+    make = f"`manip model-object {name} --mesh FILE` (or --primitive, --composite)"
+    return BadInput(err.problem, f"{hint}model it first with {make}")
 
 
 def find_object(name: str, resolved: ResolvedConfig) -> ObjectModel:

@@ -30,12 +30,18 @@ class ManipResult:
 def manip(tmp_path: Path):
     """Call ``manip ARGS...`` in a fresh working directory; returns a ``ManipResult``."""
 
-    def run(*args: str, cwd: Path | None = None, env: dict | None = None, timeout: float = 600) -> ManipResult:
+    def run(
+        *args: str, cwd: Path | None = None, env: dict | None = None, timeout: float = 600
+    ) -> ManipResult:
         full_env = {k: v for k, v in os.environ.items() if not k.startswith("MANIP_")}
         full_env.update(env or {})
         proc = subprocess.run(
-            [sys.executable, "-m", "manipcli", *args], cwd=cwd or tmp_path, env=full_env,
-            capture_output=True, text=True, timeout=timeout,
+            [sys.executable, "-m", "manipcli", *args],
+            cwd=cwd or tmp_path,
+            env=full_env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
         )
         return ManipResult(proc)
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from manipcli.runs.reader import read_run
 
 
@@ -21,8 +19,12 @@ def test_plugins_lists_the_builtins_with_distribution_and_version(manip):
     r = manip("plugins", "--json")
     assert r.returncode == 0, r
     got = {(p["kind"], p["name"]): p for p in r.json()["plugins"]}
-    for key in [("hands", "parallel-jaw"), ("objects", "builtin"), ("executors", "local"),
-                ("executors", "dask")]:
+    for key in [
+        ("hands", "parallel-jaw"),
+        ("objects", "builtin"),
+        ("executors", "local"),
+        ("executors", "dask"),
+    ]:
         assert key in got
         assert got[key]["distribution"] == "manip" and got[key]["version"]
 
@@ -40,8 +42,16 @@ def test_json_output_is_one_object_with_run_and_artifacts(manip, tmp_path):
 
 def test_common_options_reach_the_config_with_their_sources(manip, tmp_path):
     (tmp_path / "manip.toml").write_text("seed = 3\n[executor]\nworkers = 2\n")
-    r = manip("config", "show", "--json", "--set", "record_grasp.lift_height=0.2",
-              "--runs-dir", "elsewhere", env={"MANIP_EXECUTOR__NAME": "dask"})
+    r = manip(
+        "config",
+        "show",
+        "--json",
+        "--set",
+        "record_grasp.lift_height=0.2",
+        "--runs-dir",
+        "elsewhere",
+        env={"MANIP_EXECUTOR__NAME": "dask"},
+    )
     out = r.json()
     assert out["sources"]["seed"].startswith("file:") and out["config"]["seed"] == 3
     assert out["sources"]["executor.name"] == "env:MANIP_EXECUTOR__NAME"
@@ -50,7 +60,9 @@ def test_common_options_reach_the_config_with_their_sources(manip, tmp_path):
 
 
 def test_config_from_a_run_file_is_reused(manip, tmp_path):
-    first = manip("config", "show", "--json", "--seed", "42", "--set", "sim.lateral_friction=0.5").json()
+    first = manip(
+        "config", "show", "--json", "--seed", "42", "--set", "sim.lateral_friction=0.5"
+    ).json()
     again = manip("config", "show", "--json", "--config", first["run"]).json()
     assert again["config"]["seed"] == 42 and again["config"]["sim"]["lateral_friction"] == 0.5
     assert again["sources"]["seed"] == f"run:{first['run']}"

@@ -71,8 +71,11 @@ def test_broken_toml_is_bad_input(tmp_path):
 
 
 def test_set_values_parse_as_toml_literals(tmp_path):
-    r = resolve(sets=["record_grasp.postgrasp_lifts=[0.1, 0.2]", "library.objects_dir=my objects"],
-                env={}, cwd=tmp_path)
+    r = resolve(
+        sets=["record_grasp.postgrasp_lifts=[0.1, 0.2]", "library.objects_dir=my objects"],
+        env={},
+        cwd=tmp_path,
+    )
     assert r.config.record_grasp.postgrasp_lifts == [0.1, 0.2]
     assert r.config.library.objects_dir == Path("my objects")
 
@@ -109,4 +112,6 @@ def test_every_config_key_is_documented():
             assert f"`{key}`" in docs, f"config key {key} is missing from docs/config.md"
     from manipcli.config import reference_markdown
 
-    assert reference_markdown() in docs, "docs/config.md is stale: regenerate with python -m manipcli.config"
+    assert reference_markdown() in docs, (
+        "docs/config.md is stale: regenerate with python -m manipcli.config"
+    )

@@ -18,8 +18,11 @@ def test_extension_point_is_documented_with_every_method(kind):
     point = EXTENSION_POINTS[kind]
     assert f"`{kind}` (entry-point group `{point.group}`)" in DOCS
     section = DOCS.split(f"### `{kind}`")[1].split("\n### ")[0]
-    public = [n for n, v in inspect.getmembers(point.interface, inspect.isfunction)
-              if not n.startswith("_")]
+    public = [
+        n
+        for n, v in inspect.getmembers(point.interface, inspect.isfunction)
+        if not n.startswith("_")
+    ]
     for name in public:
         assert f"`{name}(" in section, f"{kind}: method {name} is not documented in docs/plugins.md"
     assert point.check.split(":")[1] in section

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import struct
 
 import jsonschema
 import numpy as np
 import pytest
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from manipcli.errors import BadInput
@@ -17,8 +19,15 @@ from manipcli.transforms import T_from_xyz_rpy
 
 
 def _write(path, n=40, chunk_size=2048, finish=True):
-    w = RunWriter(path, command="test", argv=["manip", "test"], config={"seed": 4}, seed=4,
-                  versions={"manip": "0.1.0"}, chunk_size=chunk_size)
+    w = RunWriter(
+        path,
+        command="test",
+        argv=["manip", "test"],
+        config={"seed": 4},
+        seed=4,
+        versions={"manip": "0.1.0"},
+        chunk_size=chunk_size,
+    )
     T = T_from_xyz_rpy([0.1, 0.2, 0.3], [0.1, 0.2, 0.3])
     for i in range(n):
         w.trial(i, {"value": i * 0.5, "pose": T[:3, 3]})
@@ -68,9 +77,8 @@ def test_truncated_file_recovers_complete_chunks(tmp_path):
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.6)])
-    with pytest.raises(Exception):
-        with open(cut, "rb") as f:
-            list(make_reader(f).iter_messages())
+    with pytest.raises((McapError, struct.error)), open(cut, "rb") as f:
+        list(make_reader(f).iter_messages())
     run = read_run(cut)
     assert run.truncated and not run.complete
     got = run.trial_array("value")
@@ -105,17 +113,27 @@ def test_foreign_files_are_refused(tmp_path):
         read_run(other)
 
 
-@pytest.mark.parametrize("name", ["FrameTransform", "PoseInFrame", "SceneUpdate", "PointCloud", "Log"])
+@pytest.mark.parametrize(
+    "name", ["FrameTransform", "PoseInFrame", "SceneUpdate", "PointCloud", "Log"]
+)
 def test_builders_match_foxglove_schemas(name):
     T = T_from_xyz_rpy([1, 2, 3], [0.3, -0.2, 1.0])
     message = {
         "FrameTransform": lambda: foxglove.frame_transform(T, "world", "hand"),
         "PoseInFrame": lambda: foxglove.pose_in_frame(T, "world"),
-        "SceneUpdate": lambda: foxglove.scene_update([foxglove.scene_entity(
-            "e", "world", cubes=[foxglove.cube(T, [0.1, 0.2, 0.3], [1, 0, 0, 1])],
-            triangles=[foxglove.triangles(T, np.eye(3), np.array([[0, 1, 2]]), [0, 1, 0])])]),
-        "PointCloud": lambda: foxglove.point_cloud(np.random.default_rng(0).random((7, 3)), "world",
-                                                   rgba=np.ones((7, 4))),
+        "SceneUpdate": lambda: foxglove.scene_update(
+            [
+                foxglove.scene_entity(
+                    "e",
+                    "world",
+                    cubes=[foxglove.cube(T, [0.1, 0.2, 0.3], [1, 0, 0, 1])],
+                    triangles=[foxglove.triangles(T, np.eye(3), np.array([[0, 1, 2]]), [0, 1, 0])],
+                )
+            ]
+        ),
+        "PointCloud": lambda: foxglove.point_cloud(
+            np.random.default_rng(0).random((7, 3)), "world", rgba=np.ones((7, 4))
+        ),
         "Log": lambda: foxglove.log("warning", "careful"),
     }[name]()
     jsonschema.validate(message, schemas.schema(f"foxglove.{name}"))

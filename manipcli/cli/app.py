@@ -13,10 +13,22 @@ from typer.core import TyperGroup
 
 # name -> (module, one-line help). A subcommand appears here when it is real.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "model-object": ("manipcli.cli.model_object", "Model an object from a mesh, a primitive or a composite."),
-    "record-grasp": ("manipcli.cli.record_grasp", "Add, sample, verify and list an object's grasps."),
-    "plugins": ("manipcli.cli.plugins_cmd", "List every installed plugin: kind, name, distribution, version."),
-    "config": ("manipcli.cli.config_cmd", "Show the resolved config and where each value came from."),
+    "model-object": (
+        "manipcli.cli.model_object",
+        "Model an object from a mesh, a primitive or a composite.",
+    ),
+    "record-grasp": (
+        "manipcli.cli.record_grasp",
+        "Add, sample, verify and list an object's grasps.",
+    ),
+    "plugins": (
+        "manipcli.cli.plugins_cmd",
+        "List every installed plugin: kind, name, distribution, version.",
+    ),
+    "config": (
+        "manipcli.cli.config_cmd",
+        "Show the resolved config and where each value came from.",
+    ),
 }
 
 
@@ -78,7 +90,11 @@ def main() -> None:
     try:
         rv = command.main(args=sys.argv[1:], prog_name="manip", standalone_mode=False)
     except click_exceptions.UsageError as exc:
-        where = f"manip {exc.ctx.command_path.split(' ', 1)[1]}" if exc.ctx and " " in exc.ctx.command_path else "manip"
+        where = (
+            f"manip {exc.ctx.command_path.split(' ', 1)[1]}"
+            if exc.ctx and " " in exc.ctx.command_path
+            else "manip"
+        )
         print(f"error: {exc.format_message()}; see `{where} --help`", file=sys.stderr)
         sys.exit(2)
     except (typer_exceptions.Abort, KeyboardInterrupt):

@@ -24,7 +24,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -34,7 +34,16 @@ COMMON = "Common options"
 class Invocation:
     """The context a subcommand runs in: config, run file, consoles, artifacts."""
 
-    def __init__(self, command: str, resolved: Any, writer: Any, *, json_mode: bool, quiet: bool, verbose: bool):
+    def __init__(
+        self,
+        command: str,
+        resolved: Any,
+        writer: Any,
+        *,
+        json_mode: bool,
+        quiet: bool,
+        verbose: bool,
+    ):
         self.command = command
         self.resolved = resolved
         self.config = resolved.config
@@ -85,7 +94,9 @@ class Invocation:
 
         return make_executor(self.resolved)
 
-    def run_trials(self, fn: Callable, payloads: list, *, description: str, schema: str = "manip.Trial") -> list[dict]:
+    def run_trials(
+        self, fn: Callable, payloads: list, *, description: str, schema: str = "manip.Trial"
+    ) -> list[dict]:
         """Run ``fn`` over ``payloads`` through the executor, streaming records into the run."""
         from manipcli.executors.run import run_trials
 
@@ -101,12 +112,18 @@ class Invocation:
             )
 
 
-def _fail(message: str, status: int, json_mode: bool, run: str | None, err_console: Any = None) -> None:
+def _fail(
+    message: str, status: int, json_mode: bool, run: str | None, err_console: Any = None
+) -> None:
     import json
 
     print(f"error: {message}", file=sys.stderr)
     if json_mode:
-        print(json.dumps({"ok": False, "error": message, "exit_status": status, "run": run, "artifacts": []}))
+        print(
+            json.dumps(
+                {"ok": False, "error": message, "exit_status": status, "run": run, "artifacts": []}
+            )
+        )
     raise typer.Exit(status)
 
 
@@ -153,10 +170,10 @@ def execute(
     fn: Callable[..., dict],
     kwargs: dict,
     *,
-    config: Optional[Path],
+    config: Path | None,
     sets: list[str],
-    seed: Optional[int],
-    runs_dir: Optional[Path],
+    seed: int | None,
+    runs_dir: Path | None,
     json_mode: bool,
     quiet: bool,
     verbose: bool,
@@ -185,13 +202,20 @@ def execute(
         path = Path(cfg.runs.dir) / run_file_name(name)
         try:
             writer = RunWriter(
-                path, command=name, argv=["manip", *sys.argv[1:]], config=resolved.as_dict(),
-                seed=cfg.seed, versions=_versions(), chunk_size=cfg.runs.chunk_size,
+                path,
+                command=name,
+                argv=["manip", *sys.argv[1:]],
+                config=resolved.as_dict(),
+                seed=cfg.seed,
+                versions=_versions(),
+                chunk_size=cfg.runs.chunk_size,
                 compression=cfg.runs.compression,
             )
         except OSError as exc:
-            raise BadInput(f"cannot write the run file in {cfg.runs.dir} ({exc.strerror})",
-                           "choose a writable folder with --runs-dir") from None
+            raise BadInput(
+                f"cannot write the run file in {cfg.runs.dir} ({exc.strerror})",
+                "choose a writable folder with --runs-dir",
+            ) from None
         run_path = str(path)
         inv = Invocation(name, resolved, writer, json_mode=json_mode, quiet=quiet, verbose=verbose)
         if config is not None:
@@ -237,8 +261,12 @@ def execute(
             import traceback
 
             traceback.print_exc()
-        _fail(f"internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)", 1,
-              json_mode, run_path)
+        _fail(
+            f"internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)",
+            1,
+            json_mode,
+            run_path,
+        )
     finally:
         if guard:
             guard.__exit__()
@@ -269,34 +297,93 @@ def command(
         def wrapper(**kwargs: Any) -> None:
             common = {k: kwargs.pop(k) for k in list(kwargs) if k.startswith("common_")}
             execute(
-                run_name or name, fn, kwargs,
-                config=common["common_config"], sets=common["common_set"] or [],
-                seed=common["common_seed"], runs_dir=common["common_runs_dir"],
-                json_mode=common["common_json"], quiet=common["common_quiet"],
-                verbose=common["common_verbose"], option_paths=option_paths or {},
+                run_name or name,
+                fn,
+                kwargs,
+                config=common["common_config"],
+                sets=common["common_set"] or [],
+                seed=common["common_seed"],
+                runs_dir=common["common_runs_dir"],
+                json_mode=common["common_json"],
+                quiet=common["common_quiet"],
+                verbose=common["common_verbose"],
+                option_paths=option_paths or {},
             )
 
         kw = inspect.Parameter.KEYWORD_ONLY
         common_params = [
-            inspect.Parameter("common_config", kw, annotation=Optional[Path], default=typer.Option(
-                None, "--config", help="TOML config file, or a run file (.mcap) to re-use its config.",
-                rich_help_panel=COMMON)),
-            inspect.Parameter("common_set", kw, annotation=Optional[list[str]], default=typer.Option(
-                None, "--set", help="Override a config value: key.path=value (repeatable).",
-                rich_help_panel=COMMON)),
-            inspect.Parameter("common_seed", kw, annotation=Optional[int], default=typer.Option(
-                None, "--seed", help="Run seed (config: seed).", rich_help_panel=COMMON)),
-            inspect.Parameter("common_runs_dir", kw, annotation=Optional[Path], default=typer.Option(
-                None, "--runs-dir", help="Folder for the run file (config: runs.dir).",
-                rich_help_panel=COMMON)),
-            inspect.Parameter("common_json", kw, annotation=bool, default=typer.Option(
-                False, "--json", help="Print one JSON object on stdout (always with run, artifacts).",
-                rich_help_panel=COMMON)),
-            inspect.Parameter("common_quiet", kw, annotation=bool, default=typer.Option(
-                False, "-q", "--quiet", help="No human output.", rich_help_panel=COMMON)),
-            inspect.Parameter("common_verbose", kw, annotation=bool, default=typer.Option(
-                False, "-v", "--verbose", help="More output; tracebacks on internal errors.",
-                rich_help_panel=COMMON)),
+            inspect.Parameter(
+                "common_config",
+                kw,
+                annotation=Path | None,
+                default=typer.Option(
+                    None,
+                    "--config",
+                    help="TOML config file, or a run file (.mcap) to re-use its config.",
+                    rich_help_panel=COMMON,
+                ),
+            ),
+            inspect.Parameter(
+                "common_set",
+                kw,
+                annotation=list[str] | None,
+                default=typer.Option(
+                    None,
+                    "--set",
+                    help="Override a config value: key.path=value (repeatable).",
+                    rich_help_panel=COMMON,
+                ),
+            ),
+            inspect.Parameter(
+                "common_seed",
+                kw,
+                annotation=int | None,
+                default=typer.Option(
+                    None, "--seed", help="Run seed (config: seed).", rich_help_panel=COMMON
+                ),
+            ),
+            inspect.Parameter(
+                "common_runs_dir",
+                kw,
+                annotation=Path | None,
+                default=typer.Option(
+                    None,
+                    "--runs-dir",
+                    help="Folder for the run file (config: runs.dir).",
+                    rich_help_panel=COMMON,
+                ),
+            ),
+            inspect.Parameter(
+                "common_json",
+                kw,
+                annotation=bool,
+                default=typer.Option(
+                    False,
+                    "--json",
+                    help="Print one JSON object on stdout (always with run, artifacts).",
+                    rich_help_panel=COMMON,
+                ),
+            ),
+            inspect.Parameter(
+                "common_quiet",
+                kw,
+                annotation=bool,
+                default=typer.Option(
+                    False, "-q", "--quiet", help="No human output.", rich_help_panel=COMMON
+                ),
+            ),
+            inspect.Parameter(
+                "common_verbose",
+                kw,
+                annotation=bool,
+                default=typer.Option(
+                    False,
+                    "-v",
+                    "--verbose",
+                    help="More output; tracebacks on internal errors.",
+                    rich_help_panel=COMMON,
+                ),
+            ),
         ]
         params = [p.replace(kind=kw) if p.kind != kw else p for p in own]
         wrapper.__signature__ = inspect.Signature(params + common_params)  # type: ignore[attr-defined]

@@ -4,7 +4,9 @@ import typer
 
 from manipcli.cli.common import Invocation, command
 
-app = typer.Typer(help="Show the resolved config and where each value came from.", no_args_is_help=True)
+app = typer.Typer(
+    help="Show the resolved config and where each value came from.", no_args_is_help=True
+)
 
 
 @app.callback()
@@ -12,7 +14,12 @@ def _group() -> None:
     """Show the resolved config and where each value came from."""
 
 
-@command(app, "show", run_name="config-show", help="Print the resolved config, each value with its source.")
+@command(
+    app,
+    "show",
+    run_name="config-show",
+    help="Print the resolved config, each value with its source.",
+)
 def show(inv: Invocation) -> dict:
     from rich.table import Table
 

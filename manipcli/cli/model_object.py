@@ -1,7 +1,6 @@
 """``manip model-object NAME``: an object model from a mesh, a primitive or a composite."""
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -10,7 +9,7 @@ from manipcli.cli.common import Invocation, command
 app = typer.Typer()
 
 
-def parse_color(text: Optional[str]):
+def parse_color(text: str | None):
     """``"r,g,b[,a]"`` in [0, 1] → a tuple; ``BadInput`` otherwise."""
     if text is None:
         return None
@@ -23,7 +22,9 @@ def parse_color(text: Optional[str]):
     except ValueError:
         values = ()
     if len(values) not in (3, 4) or not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in values):
-        raise BadInput(f"--color '{text}' is not r,g,b[,a] in [0, 1]", "write for example --color 0.8,0.1,0.1")
+        raise BadInput(
+            f"--color '{text}' is not r,g,b[,a] in [0, 1]", "write for example --color 0.8,0.1,0.1"
+        )
     return values
 
 
@@ -37,16 +38,26 @@ def parse_color(text: Optional[str]):
 def model_object(
     inv: Invocation,
     name: str = typer.Argument(..., help="Short lowercase name of the object (e.g. drill)."),
-    mesh: Optional[Path] = typer.Option(None, "--mesh", help="Mesh file: OBJ, STL, PLY or GLB."),
-    primitive: Optional[str] = typer.Option(
-        None, "--primitive", help="'box X Y Z', 'cylinder R H', 'sphere R' or 'capsule R H' (metres)."
+    mesh: Path | None = typer.Option(None, "--mesh", help="Mesh file: OBJ, STL, PLY or GLB."),
+    primitive: str | None = typer.Option(
+        None,
+        "--primitive",
+        help="'box X Y Z', 'cylinder R H', 'sphere R' or 'capsule R H' (metres).",
     ),
-    composite: Optional[Path] = typer.Option(None, "--composite", help="TOML of primitives with poses."),
-    mass: Optional[float] = typer.Option(None, "--mass", help="Mass in kg (default: uniform density)."),
-    scale: Optional[float] = typer.Option(None, "--scale", help="Scale the mesh (0.001: millimetres)."),
-    symmetry: Optional[str] = typer.Option(None, "--symmetry", help="Override: C1, C2, ..., Cinf."),
-    color: Optional[str] = typer.Option(None, "--color", help="r,g,b[,a] in [0, 1]."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Folder to write into (config library.objects_dir)."),
+    composite: Path | None = typer.Option(
+        None, "--composite", help="TOML of primitives with poses."
+    ),
+    mass: float | None = typer.Option(
+        None, "--mass", help="Mass in kg (default: uniform density)."
+    ),
+    scale: float | None = typer.Option(
+        None, "--scale", help="Scale the mesh (0.001: millimetres)."
+    ),
+    symmetry: str | None = typer.Option(None, "--symmetry", help="Override: C1, C2, ..., Cinf."),
+    color: str | None = typer.Option(None, "--color", help="r,g,b[,a] in [0, 1]."),
+    out: Path | None = typer.Option(
+        None, "--out", help="Folder to write into (config library.objects_dir)."
+    ),
 ) -> dict:
     from manipcli.objects.model import build_model
     from manipcli.runs import foxglove
@@ -57,8 +68,16 @@ def model_object(
             inv.input(path, role)
     out_root = Path(out) if out is not None else Path(inv.config.library.objects_dir)
     model, warnings = build_model(
-        name, mesh_file=mesh, primitive=primitive, composite_file=composite, out_root=out_root,
-        config=inv.config.model_object, mass=mass, scale=scale, symmetry=symmetry, color=rgba,
+        name,
+        mesh_file=mesh,
+        primitive=primitive,
+        composite_file=composite,
+        out_root=out_root,
+        config=inv.config.model_object,
+        mass=mass,
+        scale=scale,
+        symmetry=symmetry,
+        color=rgba,
     )
     for message in warnings:
         inv.warn(message)
@@ -75,7 +94,8 @@ def model_object(
         "symmetry_source": model.symmetry_source,
         "stable_poses": len(model.stable_poses),
         "top_stable_probability": round(float(model.stable_poses[0].probability), 4)
-        if model.stable_poses else None,
+        if model.stable_poses
+        else None,
         "input_hash": model.input_hash,
     }
     inv.writer.write("/manip/object", "manip.ObjectModel", facts)
@@ -83,7 +103,8 @@ def model_object(
     import numpy as np
 
     entity = foxglove.scene_entity(
-        model.name, "object",
+        model.name,
+        "object",
         triangles=[foxglove.triangles(np.eye(4), mesh_.vertices, mesh_.faces, model.color)],
     )
     inv.writer.write("/object/scene", "foxglove.SceneUpdate", foxglove.scene_update([entity]))

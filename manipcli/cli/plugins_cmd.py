@@ -22,8 +22,13 @@ def plugins(inv: Invocation) -> dict:
     inv.show(table)
     return {
         "plugins": [
-            {"kind": p.kind, "name": p.name, "distribution": p.distribution, "version": p.version,
-             "target": p.target}
+            {
+                "kind": p.kind,
+                "name": p.name,
+                "distribution": p.distribution,
+                "version": p.version,
+                "target": p.target,
+            }
             for p in found
         ]
     }

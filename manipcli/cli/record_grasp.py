@@ -1,7 +1,5 @@
 """``manip record-grasp OBJECT``: add, sample, verify and list an object's grasps."""
 
-from typing import Optional
-
 import typer
 
 from manipcli.cli.common import Invocation, command
@@ -13,7 +11,15 @@ def _grasp_table(title: str, grasps: list[dict], rejected: list[dict] | None = N
     from rich.table import Table
 
     table = Table(title=title)
-    for col in ("name", "hand", "source", "verified", "x y z (cm)", "roll pitch yaw (°)", "outcome"):
+    for col in (
+        "name",
+        "hand",
+        "source",
+        "verified",
+        "x y z (cm)",
+        "roll pitch yaw (°)",
+        "outcome",
+    ):
         table.add_column(col)
     import math
 
@@ -34,21 +40,35 @@ def _publish(inv: Invocation, model, grasps, kept_names: set[str]) -> None:
     from manipcli.runs import foxglove
 
     mesh = model.mesh()
-    entities = [foxglove.scene_entity(
-        f"object/{model.name}", "object",
-        triangles=[foxglove.triangles(np.eye(4), mesh.vertices, mesh.faces, model.color)])]
+    entities = [
+        foxglove.scene_entity(
+            f"object/{model.name}",
+            "object",
+            triangles=[foxglove.triangles(np.eye(4), mesh.vertices, mesh.faces, model.color)],
+        )
+    ]
     for g in grasps:
         rgba = (0.1, 0.8, 0.2, 0.8) if g.name in kept_names else (0.9, 0.2, 0.1, 0.5)
-        entities.append(foxglove.scene_entity(
-            f"grasp/{g.name}", "object",
-            cubes=[foxglove.cube(g.T_obj_grasp, (0.02, 0.08, 0.01), rgba)],
-            spheres=[foxglove.sphere(g.T_obj_pregrasp, 0.01, rgba)],
-            metadata={"hand": g.hand, "source": g.source}))
+        entities.append(
+            foxglove.scene_entity(
+                f"grasp/{g.name}",
+                "object",
+                cubes=[foxglove.cube(g.T_obj_grasp, (0.02, 0.08, 0.01), rgba)],
+                spheres=[foxglove.sphere(g.T_obj_pregrasp, 0.01, rgba)],
+                metadata={"hand": g.hand, "source": g.source},
+            )
+        )
     inv.writer.write("/grasps/scene", "foxglove.SceneUpdate", foxglove.scene_update(entities))
     kept = [g for g in grasps if g.name in kept_names]
-    inv.writer.write("/grasps/poses", "foxglove.PosesInFrame", {
-        "timestamp": foxglove.timestamp(), "frame_id": "object",
-        "poses": [foxglove.pose(g.T_obj_grasp) for g in kept]})
+    inv.writer.write(
+        "/grasps/poses",
+        "foxglove.PosesInFrame",
+        {
+            "timestamp": foxglove.timestamp(),
+            "frame_id": "object",
+            "poses": [foxglove.pose(g.T_obj_grasp) for g in kept],
+        },
+    )
 
 
 @command(
@@ -67,19 +87,21 @@ def _publish(inv: Invocation, model, grasps, kept_names: set[str]) -> None:
 def record_grasp(
     inv: Invocation,
     obj: str = typer.Argument(..., metavar="OBJECT", help="Object name (see objects/)."),
-    hand: Optional[str] = typer.Option(None, "--hand", help="Hand plugin, e.g. parallel-jaw."),
-    grasp: Optional[list[str]] = typer.Option(
+    hand: str | None = typer.Option(None, "--hand", help="Hand plugin, e.g. parallel-jaw."),
+    grasp: list[str] | None = typer.Option(
         None, "--grasp", help="Hand pose in the object frame: 'x y z roll pitch yaw' (repeatable)."
     ),
-    pregrasp_offset: Optional[float] = typer.Option(
+    pregrasp_offset: float | None = typer.Option(
         None, "--pregrasp-offset", help="Pregrasp retreat along the approach (m)."
     ),
     sample: int = typer.Option(0, "--sample", min=0, help="Sample N antipodal grasps on the mesh."),
     verify: bool = typer.Option(False, "--verify", help="Keep only grasps that hold when lifted."),
     list_: bool = typer.Option(False, "--list", help="Show the object's grasp database."),
-    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="Worker processes."),
-    executor_name: Optional[str] = typer.Option(None, "--executor", help="Executor plugin: local, dask."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address."),
+    workers: int | None = typer.Option(None, "--workers", min=1, help="Worker processes."),
+    executor_name: str | None = typer.Option(
+        None, "--executor", help="Executor plugin: local, dask."
+    ),
+    scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address."),
 ) -> dict:
     from manipcli import library, plugins
     from manipcli.errors import BadInput
@@ -95,35 +117,59 @@ def record_grasp(
         inv.input(existing_path, "grasp database")
     stale = db.is_stale(model.input_hash)
     if stale:
-        inv.warn(f"grasp database {existing_path} was recorded for another version of '{obj}'; "
-                 "re-record its grasps")
+        inv.warn(
+            f"grasp database {existing_path} was recorded for another version of '{obj}'; "
+            "re-record its grasps"
+        )
 
     if list_:
         if grasp or sample or verify:
-            raise BadInput("--list cannot be combined with --grasp, --sample or --verify",
-                           "list first, then record in a second command")
+            raise BadInput(
+                "--list cannot be combined with --grasp, --sample or --verify",
+                "list first, then record in a second command",
+            )
         shown = db.for_hand(hand) if hand else list(db.grasps)
         summaries = [g.summary() for g in shown]
         inv.show(_grasp_table(f"grasps of {obj}" + (f" for {hand}" if hand else ""), summaries))
-        return {"object": obj, "database": str(existing_path) if existing_path else None,
-                "stale": stale, "grasps": summaries}
+        return {
+            "object": obj,
+            "database": str(existing_path) if existing_path else None,
+            "stale": stale,
+            "grasps": summaries,
+        }
 
     if not grasp and not sample:
-        raise BadInput("nothing to record", "give --grasp 'x y z roll pitch yaw', --sample N, or --list")
+        raise BadInput(
+            "nothing to record", "give --grasp 'x y z roll pitch yaw', --sample N, or --list"
+        )
     if hand is None:
-        raise BadInput("no hand given", f"add --hand NAME (installed: {', '.join(plugins.names('hands'))})")
+        raise BadInput(
+            "no hand given", f"add --hand NAME (installed: {', '.join(plugins.names('hands'))})"
+        )
     hand_obj = plugins.load("hands", hand, resolved)
     if scheduler and inv.config.executor.name == "local":
         raise BadInput("--scheduler is a dask option", "add --executor dask")
 
     def run_trials(fn, payloads):
-        return inv.run_trials(fn, payloads, description=f"verifying {len(payloads)} grasps",
-                              schema="manip.GraspVerification")
+        return inv.run_trials(
+            fn,
+            payloads,
+            description=f"verifying {len(payloads)} grasps",
+            schema="manip.GraspVerification",
+        )
 
     result = record_grasps(
-        model, hand_obj, explicit=grasp or [], pregrasp_offset=pregrasp_offset, sample=sample,
-        verify=verify, config=inv.config.record_grasp, sim_config=inv.config.sim, rng=inv.rng(),
-        run_trials=run_trials, taken_names=db.names(),
+        model,
+        hand_obj,
+        explicit=grasp or [],
+        pregrasp_offset=pregrasp_offset,
+        sample=sample,
+        verify=verify,
+        config=inv.config.record_grasp,
+        sim_config=inv.config.sim,
+        rng=inv.rng(),
+        run_trials=run_trials,
+        taken_names=db.names(),
     )
     _publish(inv, model, result.candidates, {g.name for g in result.kept})
 
@@ -134,14 +180,26 @@ def record_grasp(
         save_database(db, out_path)
         inv.artifact(out_path)
     summary = result.summary()
-    inv.show(_grasp_table(f"{len(result.kept)} of {len(result.candidates)} grasps kept for {obj}",
-                          summary["kept"], summary["rejected"]))
+    inv.show(
+        _grasp_table(
+            f"{len(result.kept)} of {len(result.candidates)} grasps kept for {obj}",
+            summary["kept"],
+            summary["rejected"],
+        )
+    )
     if result.sampling:
-        inv.show("sampled placements discarded before simulation: "
-                 + ", ".join(f"{k} {v}" for k, v in sorted(result.sampling.items())))
+        inv.show(
+            "sampled placements discarded before simulation: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(result.sampling.items()))
+        )
     if verify and not result.kept:
         inv.warn("no grasp held; nothing was added to the database")
-    summary.update({"object": obj, "hand": hand, "verified": verify,
-                    "database": str(out_path) if result.kept else None})
+    summary.update(
+        {
+            "object": obj,
+            "hand": hand,
+            "verified": verify,
+            "database": str(out_path) if result.kept else None,
+        }
+    )
     return summary
-

@@ -31,7 +31,9 @@ def pose(T: np.ndarray) -> dict[str, Any]:
     }
 
 
-def frame_transform(T_parent_child: np.ndarray, parent: str, child: str, ns: int | None = None) -> dict:
+def frame_transform(
+    T_parent_child: np.ndarray, parent: str, child: str, ns: int | None = None
+) -> dict:
     """foxglove.FrameTransform: the pose of ``child`` in ``parent``."""
     p = pose(T_parent_child)
     return {
@@ -110,7 +112,9 @@ def scene_update(entities: list[dict], deletions: list[dict] | None = None) -> d
     return {"deletions": deletions or [], "entities": entities}
 
 
-def point_cloud(points: np.ndarray, frame: str, rgba: np.ndarray | None = None, ns: int | None = None) -> dict:
+def point_cloud(
+    points: np.ndarray, frame: str, rgba: np.ndarray | None = None, ns: int | None = None
+) -> dict:
     """foxglove.PointCloud of (n, 3) float points, optional (n, 4) float RGBA in [0, 1].
 
     Points pack as float32 x, y, z (+ uint8 red, green, blue, alpha), base64 in JSON.

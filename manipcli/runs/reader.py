@@ -60,7 +60,9 @@ class Run:
     @property
     def trials(self) -> list[dict]:
         """Trial records ordered by trial index (the order of finishing is irrelevant)."""
-        found = {m.data["index"]: m.data["record"] for m in self.messages if m.topic == "/manip/trials"}
+        found = {
+            m.data["index"]: m.data["record"] for m in self.messages if m.topic == "/manip/trials"
+        }
         return [found[i] for i in sorted(found)]
 
     def topics(self) -> dict[str, int]:
@@ -109,15 +111,20 @@ def iter_records(path: Path) -> tuple[list, str | None]:
 
 def read_run(path: Path | str, *, attachments: bool = False) -> Run:
     """Read a manip run file; raise ``BadInput`` if it is not one."""
-    from mcap.records import Attachment, Channel, Footer, Message as McapMessage, Metadata, Schema
+    from mcap.records import Attachment, Channel, Footer, Metadata, Schema
+    from mcap.records import Message as McapMessage
 
     path = Path(path)
     if not path.exists():
         raise BadInput(f"{path} does not exist", "give the path of a run file (runs/*.mcap)")
     if path.is_dir():
-        raise BadInput(f"{path} is a folder", "give a run file, or use `manip analyse` on the folder")
+        raise BadInput(
+            f"{path} is a folder", "give a run file, or use `manip analyse` on the folder"
+        )
     if not _is_mcap(path):
-        raise BadInput(f"{path} is not an MCAP file", "give a run file written by manip (runs/*.mcap)")
+        raise BadInput(
+            f"{path} is not an MCAP file", "give a run file written by manip (runs/*.mcap)"
+        )
 
     records, error = iter_records(path)
     schemas: dict[int, str] = {}
@@ -147,7 +154,9 @@ def read_run(path: Path | str, *, attachments: bool = False) -> Run:
 
     head = meta.get("manip.run")
     if head is None:
-        raise BadInput(f"{path} is an MCAP file but not a manip run", "give a run file written by manip")
+        raise BadInput(
+            f"{path} is an MCAP file but not a manip run", "give a run file written by manip"
+        )
     end = meta.get("manip.run.end")
     run = Run(
         path=path,

@@ -24,7 +24,7 @@ import json
 import secrets
 import sys
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ PROFILE = "manip"
 
 def run_file_name(command: str, now: datetime | None = None, short_id: str | None = None) -> str:
     """``<UTC timestamp>-<command>-<short id>.mcap``."""
-    now = now or datetime.now(timezone.utc)
+    now = now or datetime.now(UTC)
     stamp = now.strftime("%Y%m%dT%H%M%S") + f"{now.microsecond // 1000:03d}Z"
     return f"{stamp}-{command.replace(' ', '-')}-{short_id or secrets.token_hex(3)}.mcap"
 
@@ -82,8 +82,12 @@ class RunWriter:
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
-        kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed by finish()
+        kind = {
+            "zstd": CompressionType.ZSTD,
+            "lz4": CompressionType.LZ4,
+            "none": CompressionType.NONE,
+        }
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=kind[compression])
         self._writer.start(profile=PROFILE, library=f"manip {versions.get('manip', '?')}")
         self._channels: dict[str, int] = {}
@@ -101,7 +105,7 @@ class RunWriter:
                 "config": json.dumps(config, sort_keys=True),
                 "seed": str(seed),
                 "versions": json.dumps(versions, sort_keys=True),
-                "start_time": datetime.now(timezone.utc).isoformat(),
+                "start_time": datetime.now(UTC).isoformat(),
                 "python": sys.version.split()[0],
             },
         )
@@ -124,7 +128,9 @@ class RunWriter:
         self._channels[topic] = channel
         return channel
 
-    def write(self, topic: str, schema_name: str, message: dict, log_time_ns: int | None = None) -> None:
+    def write(
+        self, topic: str, schema_name: str, message: dict, log_time_ns: int | None = None
+    ) -> None:
         """Write one JSON message on ``topic`` (registered with ``schema_name`` on first use)."""
         channel = self._channel(topic, schema_name)
         now = time.time_ns() if log_time_ns is None else int(log_time_ns)
@@ -156,8 +162,11 @@ class RunWriter:
         if attached:
             now = time.time_ns()
             self._writer.add_attachment(
-                create_time=int(path.stat().st_mtime_ns), log_time=now, name=str(path),
-                media_type="application/octet-stream", data=path.read_bytes(),
+                create_time=int(path.stat().st_mtime_ns),
+                log_time=now,
+                name=str(path),
+                media_type="application/octet-stream",
+                data=path.read_bytes(),
             )
         self.inputs.append(
             {"path": str(path), "role": role, "sha256": digest, "bytes": size, "attached": attached}
@@ -168,7 +177,9 @@ class RunWriter:
         self.artifacts.append(str(path))
 
     # -- end --------------------------------------------------------------------------
-    def finish(self, exit_status: int, summary: dict | None = None, error: str | None = None) -> None:
+    def finish(
+        self, exit_status: int, summary: dict | None = None, error: str | None = None
+    ) -> None:
         if self._finished:
             return
         self._finished = True
@@ -176,7 +187,7 @@ class RunWriter:
         self._writer.add_metadata(
             "manip.run.end",
             {
-                "end_time": datetime.now(timezone.utc).isoformat(),
+                "end_time": datetime.now(UTC).isoformat(),
                 "exit_status": str(exit_status),
                 "summary": dumps(summary or {}),
                 "artifacts": json.dumps(self.artifacts),

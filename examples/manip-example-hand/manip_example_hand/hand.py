@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from manipcli.extension_points import Hand, HandState
 
-TRAVEL = 0.07          # per finger (m): 0.14 m opening
+TRAVEL = 0.07  # per finger (m): 0.14 m opening
 FINGER = (0.024, 0.012, 0.07)  # x width, y thickness, z length (m)
 PALM = (0.05, 2 * (TRAVEL + FINGER[1]) + 0.02, 0.04)
 
@@ -63,7 +63,10 @@ def urdf_text() -> str:
 def urdf_path() -> Path:
     """The generated URDF, written once per content into the temp folder (atomically)."""
     text = urdf_text()
-    path = Path(tempfile.gettempdir()) / f"wide_jaw-{hashlib.sha256(text.encode()).hexdigest()[:12]}.urdf"
+    path = (
+        Path(tempfile.gettempdir())
+        / f"wide_jaw-{hashlib.sha256(text.encode()).hexdigest()[:12]}.urdf"
+    )
     if not path.exists():
         tmp = path.with_name(f".tmp-{os.getpid()}-{path.name}")
         tmp.write_text(text)
@@ -103,13 +106,21 @@ class WideJawHand(Hand):
         world.move_constraint(state.data["constraint"], T_world_hand, self.config.drive_force)
 
     def _drive(self, world: Any, state: HandState, targets: list[float]) -> None:
-        world.drive_joints(state.body, state.data["joints"], targets,
-                           max_force=self.config.grasp_force, max_velocity=self.config.finger_speed)
+        world.drive_joints(
+            state.body,
+            state.data["joints"],
+            targets,
+            max_force=self.config.grasp_force,
+            max_velocity=self.config.finger_speed,
+        )
 
     def open(self, world: Any, state: HandState, preshape: dict[str, float] | None = None) -> None:
         preshape = preshape or {}
-        self._drive(world, state, [float(np.clip(preshape.get(j, TRAVEL), 0, TRAVEL))
-                                   for j in self.finger_joints])
+        self._drive(
+            world,
+            state,
+            [float(np.clip(preshape.get(j, TRAVEL), 0, TRAVEL)) for j in self.finger_joints],
+        )
 
     def close(self, world: Any, state: HandState) -> None:
         self._drive(world, state, [0.0, 0.0])

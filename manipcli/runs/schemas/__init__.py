@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 HERE = Path(__file__).parent
@@ -24,7 +24,7 @@ def _file(name: str) -> Path:
     return path
 
 
-@lru_cache(maxsize=None)
+@cache
 def schema_bytes(name: str) -> bytes:
     """The schema ``name`` (``foxglove.SceneUpdate``, ``manip.Trial``) as JSON bytes."""
     return _file(name).read_bytes()

@@ -1,0 +1,186 @@
+"""`manip record-grasp` end to end: sampling, verification in pybullet, the database, runs."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+
+from manipcli.runs import schemas
+from manipcli.runs.reader import read_run
+
+
+def _one_line_exit_2(r, *words):
+    assert r.returncode == 2, r
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def validate_run_file(path):
+    """Every message opens with the stock reader; spatial ones validate against Foxglove."""
+    counts = {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            data = json.loads(message.data)
+            jsonschema.validate(data, json.loads(schema.data))
+            if schema.name.startswith("foxglove."):
+                jsonschema.validate(data, schemas.schema(schema.name))
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
+@pytest.fixture
+def peg(manip, tmp_path):
+    r = manip("model-object", "peg", "--primitive", "box 0.05 0.05 0.12")
+    assert r.returncode == 0, r
+    return "peg"
+
+
+def test_sample_and_verify_keeps_grasps_and_explains_rejections(manip, tmp_path, peg):
+    r = manip(
+        "record-grasp",
+        peg,
+        "--hand",
+        "parallel-jaw",
+        "--sample",
+        "8",
+        "--verify",
+        "--grasp",
+        "0.3 0 0.06 3.14159 0 0",  # far beside the object: closes on air
+        "--grasp",
+        "0 0 0.03 3.14159 0 0",  # palm inside the object
+        "--workers",
+        "2",
+        "--json",
+    )
+    assert r.returncode == 0, r
+    out = r.json()
+    assert out["candidates"] == 10
+    reasons = {x["name"]: x["reason"] for x in out["rejected"]}
+    assert reasons.get("g0") == "no contact"
+    assert reasons.get("g1") == "collision at pregrasp"
+    kept = {g["name"] for g in out["kept"]}
+    assert len(kept) >= 6 and all(name.startswith("sampled-") for name in kept)
+    assert len(kept) + len(out["rejected"]) == 10
+    # the database holds exactly the kept grasps, verified
+    listed = manip("record-grasp", peg, "--list", "--json").json()
+    assert {g["name"] for g in listed["grasps"]} == kept
+    assert all(g["verified"] for g in listed["grasps"])
+    # the run streams one verification record per candidate and validates
+    run = read_run(tmp_path / out["run"])
+    assert run.complete and len(run.trials) == 10
+    assert {t["grasp"] for t in run.trials if t["kept"]} == kept
+    counts = validate_run_file(tmp_path / out["run"])
+    assert counts["/grasps/scene"] == 1 and counts["/manip/trials"] == 10
+
+
+def test_results_do_not_depend_on_workers_or_executor(manip, tmp_path, peg):
+    def outcome(*extra):
+        r = manip(
+            "record-grasp",
+            peg,
+            "--hand",
+            "parallel-jaw",
+            "--sample",
+            "6",
+            "--verify",
+            "--seed",
+            "5",
+            "--runs-dir",
+            "r",
+            "--set",
+            "library.grasps_dir='g'",
+            *extra,
+            "--json",
+        )
+        assert r.returncode == 0, r
+        trials = read_run(tmp_path / r.json()["run"]).trials
+        return [(t["grasp"], t["kept"], t["reason"], round(t["slip_mm"], 6)) for t in trials]
+
+    one = outcome("--workers", "1")
+    assert one == outcome("--workers", "2")
+    assert one == outcome("--executor", "dask", "--workers", "2")
+    assert one != outcome("--workers", "1", "--seed", "6")
+
+
+def test_every_run_file_opens_and_validates(manip, tmp_path, peg):
+    manip("record-grasp", peg, "--hand", "parallel-jaw", "--sample", "3", "--verify")
+    manip("plugins")
+    files = sorted((tmp_path / "runs").glob("*.mcap"))
+    assert len(files) == 3
+    for path in files:
+        validate_run_file(path)
+        assert read_run(path).complete
+
+
+def test_bad_input(manip, tmp_path, peg):
+    _one_line_exit_2(manip("record-grasp", "pegg", "--list"), "peg")
+    _one_line_exit_2(
+        manip("record-grasp", peg, "--hand", "paralel-jaw", "--sample", "2"), "parallel-jaw"
+    )
+    _one_line_exit_2(manip("record-grasp", peg, "--sample", "2"), "--hand")
+    _one_line_exit_2(manip("record-grasp", peg, "--hand", "parallel-jaw"), "--sample")
+    _one_line_exit_2(
+        manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", "1 2 nan 0 0 0")
+    )
+    _one_line_exit_2(manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", "1 2 3"))
+    _one_line_exit_2(
+        manip(
+            "record-grasp",
+            peg,
+            "--hand",
+            "parallel-jaw",
+            "--sample",
+            "2",
+            "--scheduler",
+            "127.0.0.1:1",
+        ),
+        "--executor dask",
+    )
+    assert not (tmp_path / "grasps").exists()
+
+
+def test_interrupted_run_keeps_finished_trials(tmp_path, manip, peg):
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "manipcli",
+            "record-grasp",
+            peg,
+            "--hand",
+            "parallel-jaw",
+            "--sample",
+            "60",
+            "--verify",
+            "--workers",
+            "1",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 120
+    path = None
+    while time.time() < deadline:
+        files = list((tmp_path / "runs").glob("*record-grasp*.mcap"))
+        if files and len(read_run(files[0]).trials) >= 2:
+            path = files[0]
+            break
+        time.sleep(0.2)
+    assert path is not None, "no trial finished in time"
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    run = read_run(path)
+    assert run.exit_status == 130 and 2 <= len(run.trials) < 60
+    assert not (tmp_path / "grasps").exists()  # the database is written only on success
