@@ -33,7 +33,7 @@ def help_wall() -> float:
 def model_object_drill() -> float:
     """Time to model the built-in drill from its composite source (build_model)."""
     from manipcli.config import ModelObjectConfig
-    from manipcli.objects.model import build_model
+    from manipcli.objects.build import build_model
 
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()

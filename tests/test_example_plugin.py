@@ -24,7 +24,7 @@ def installed(tmp_path_factory):
             "install",
             "--quiet",
             "--no-deps",
-            "--no-build-isolation",
+           
             "--target",
             str(target),
             str(EXAMPLE),

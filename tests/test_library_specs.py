@@ -140,3 +140,80 @@ def test_all_colours_differ():
     colors = {name: np.array(_load(name)["color"][:3], dtype=float) for name in EXPECTED}
     for a, b in itertools.combinations(EXPECTED, 2):
         assert np.linalg.norm(colors[a] - colors[b]) >= 0.15, f"{a} and {b} look alike"
+
+
+# --- geometry, through the composite builder ------------------------------------------------
+
+# Points that must be empty (cavities, handle openings, finger gaps the papers' grasps use) or
+# solid (handles, triggers) in each object frame, from the geometry described in the README.
+EMPTY = {
+    "cup": [(0.0, 0.0, 0.05)],
+    "teacup": [(0.0, 0.0, 0.05), (0.0736, 0.0, 0.052)],  # inside the cup; the handle's hole
+    "mug": [(0.0, 0.0, 0.05), (0.061, 0.0, 0.05)],
+    "bowl": [(0.0, 0.0, 0.04)],
+    "pitcher": [(0.02, 0.0, 0.12), (-0.095, 0.0, 0.135)],  # inside; between body and grip
+    "cooler": [(0.0, 0.0, 0.245)],  # under the carry handle
+    "candlestick": [(0.0, 0.0, 0.24)],  # candle socket
+    "shoe": [(-0.075, 0.0, 0.10), (0.03, 0.0, 0.0375)],  # collar opening; foot cavity
+    "spritzer": [(0.03, 0.0, 0.20)],  # the gap under the sprayer head, behind the trigger
+    # inside; where the handle ring's lower half was carved away
+    "smallbasket": [(0.0, 0.0, 0.05), (0.0, 0.0, 0.0275)],
+    "bigbasket": [(0.0, 0.0, 0.10), (0.0, 0.0, 0.0685)],
+}
+SOLID = {
+    "teacup": [(0.0986, 0.0, 0.052)],  # the thin handle's far side
+    "mug": [(0.089, 0.0, 0.05)],
+    "pitcher": [(-0.127, 0.0, 0.135)],  # handle grip
+    "cooler": [(0.0, 0.0, 0.276)],  # carry handle
+    # trigger, grip, chuck
+    "drill": [(-0.019, 0.0, 0.1375), (-0.045, 0.0, 0.12), (0.075, 0.0, 0.195)],
+    "spritzer": [(0.05, 0.0, 0.22)],  # trigger
+    "smallbasket": [(0.0, 0.0, 0.1525)],  # top of the handle arch
+    "bigbasket": [(0.0, 0.0, 0.2915)],
+}
+
+
+@pytest.fixture(scope="module")
+def solids() -> dict:
+    from manipcli.objects.composite import build_solid, read_composite
+
+    built = {}
+    for name in EXPECTED:
+        spec, _ = read_composite(OBJECTS / name / "source.toml")
+        built[name] = build_solid(spec.parts, where=name)
+    return built
+
+
+@pytest.mark.parametrize("name", EXPECTED)
+def test_source_builds_one_watertight_solid_of_real_size(name: str, solids: dict):
+    mesh = solids[name]
+    assert mesh.is_watertight and mesh.is_volume
+    # one connected solid: handles touch their bodies, no sealed inner void (a second shell)
+    assert len(mesh.split(only_watertight=False)) == 1
+    lo, hi = mesh.bounds
+    assert abs(lo[2]) < 1e-3, "the object must rest on z = 0"
+    assert np.all(np.abs((lo[:2] + hi[:2]) / 2) < 0.03), "roughly centred on the origin in x, y"
+    real = np.array(REAL_EXTENTS[name])
+    assert np.allclose(hi - lo, real, rtol=0.05, atol=0.002), f"extents {hi - lo} vs {real}"
+    # density of a real material between foam-filled plastic and solid brass: a mass that does
+    # not fit the modelled volume points at a slip in either
+    density = _load(name)["mass"] / mesh.volume
+    assert 20 < density < 9000, f"density {density:.0f} kg/m³"
+
+
+@pytest.mark.parametrize("name", CONVEYOR)
+def test_conveyor_objects_in_the_papers_size_range(name: str, solids: dict):
+    # "The objects chosen range in height from 15 cm to 45 cm, and breadth from 8 cm to 25 cm."
+    ext = solids[name].extents
+    tol = 1e-4  # the boolean engine works in single precision
+    assert 0.15 - tol <= ext[2] <= 0.45 + tol
+    assert 0.08 - tol <= max(ext[0], ext[1]) <= 0.25 + tol
+
+
+@pytest.mark.parametrize("name", sorted(set(EMPTY) | set(SOLID)))
+def test_cavities_openings_and_handles_are_where_the_grasps_need_them(name: str, solids: dict):
+    mesh = solids[name]
+    if name in EMPTY:
+        assert not np.any(mesh.contains(np.array(EMPTY[name]))), "should be empty space"
+    if name in SOLID:
+        assert np.all(mesh.contains(np.array(SOLID[name]))), "should be material"

@@ -56,30 +56,34 @@ def test_sample_and_verify_keeps_grasps_and_explains_rejections(manip, tmp_path,
         "--grasp",
         "0.3 0 0.06 3.14159 0 0",  # far beside the object: closes on air
         "--grasp",
-        "0 0 0.03 3.14159 0 0",  # palm inside the object
+        "0 0 0.03 3.14159 0 0",  # the palm would end inside the object: blocked
+        "--grasp",
+        "0 0 -0.05 3.14159 0 0",  # even the pregrasp puts the palm inside the object
         "--workers",
         "2",
         "--json",
     )
     assert r.returncode == 0, r
     out = r.json()
-    assert out["candidates"] == 10
+    n = out["candidates"]
+    assert 3 + 6 <= n <= 3 + 8  # sampling may find fewer distinct placements than asked
     reasons = {x["name"]: x["reason"] for x in out["rejected"]}
     assert reasons.get("g0") == "no contact"
-    assert reasons.get("g1") == "collision at pregrasp"
+    assert reasons.get("g1") == "collision on approach"
+    assert reasons.get("g2") == "collision at pregrasp"
     kept = {g["name"] for g in out["kept"]}
-    assert len(kept) >= 6 and all(name.startswith("sampled-") for name in kept)
-    assert len(kept) + len(out["rejected"]) == 10
+    assert len(kept) >= n - 3 - 2 and all(name.startswith("sampled-") for name in kept)
+    assert len(kept) + len(out["rejected"]) == n
     # the database holds exactly the kept grasps, verified
     listed = manip("record-grasp", peg, "--list", "--json").json()
     assert {g["name"] for g in listed["grasps"]} == kept
     assert all(g["verified"] for g in listed["grasps"])
     # the run streams one verification record per candidate and validates
     run = read_run(tmp_path / out["run"])
-    assert run.complete and len(run.trials) == 10
+    assert run.complete and len(run.trials) == n
     assert {t["grasp"] for t in run.trials if t["kept"]} == kept
     counts = validate_run_file(tmp_path / out["run"])
-    assert counts["/grasps/scene"] == 1 and counts["/manip/trials"] == 10
+    assert counts["/grasps/scene"] == 1 and counts["/manip/trials"] == n
 
 
 def test_results_do_not_depend_on_workers_or_executor(manip, tmp_path, peg):

@@ -59,7 +59,7 @@ def model_object(
         None, "--out", help="Folder to write into (config library.objects_dir)."
     ),
 ) -> dict:
-    from manipcli.objects.model import build_model
+    from manipcli.objects.build import build_model
     from manipcli.runs import foxglove
 
     rgba = parse_color(color)

@@ -8,28 +8,25 @@ app = typer.Typer()
 
 
 def _grasp_table(title: str, grasps: list[dict], rejected: list[dict] | None = None):
+    import math
+
     from rich.table import Table
 
     table = Table(title=title)
-    for col in (
-        "name",
-        "hand",
-        "source",
-        "verified",
-        "x y z (cm)",
-        "roll pitch yaw (°)",
-        "outcome",
-    ):
-        table.add_column(col)
-    import math
-
+    hands = {g["hand"] for g in grasps}
+    show_hand = len(hands) > 1
+    for col in ("grasp", *(["hand"] if show_hand else []), "x y z (cm)", "rpy (°)", "outcome"):
+        table.add_column(col, no_wrap=True)
     for g in grasps:
-        xyz = " ".join(f"{v * 100:.1f}" for v in g["grasp_xyz_rpy"][:3])
-        rpy = " ".join(f"{math.degrees(v):.0f}" for v in g["grasp_xyz_rpy"][3:])
-        outcome = f"held, slip {g['slip_mm']:.1f} mm" if "slip_mm" in g else ""
-        table.add_row(g["name"], g["hand"], g["source"], str(g["verified"]), xyz, rpy, outcome)
+        xyz = " ".join(f"{v * 100:+.1f}" for v in g["grasp_xyz_rpy"][:3])
+        rpy = " ".join(f"{math.degrees(v):+.0f}" for v in g["grasp_xyz_rpy"][3:])
+        if "slip_mm" in g:
+            outcome = f"[green]held[/green], slip {g['slip_mm']:.1f} mm"
+        else:
+            outcome = "verified" if g["verified"] else "not verified"
+        table.add_row(g["name"], *([g["hand"]] if show_hand else []), xyz, rpy, outcome)
     for r in rejected or []:
-        table.add_row(r["name"], "", r["source"], "rejected", "", "", f"[red]{r['reason']}[/red]")
+        table.add_row(r["name"], *([""] if show_hand else []), "", "", f"[red]{r['reason']}[/red]")
     return table
 
 

@@ -38,6 +38,7 @@ APPROACH_TURN = 0.05  # rad
 PENETRATION_TOL = 0.001  # m of overlap still counted as touching, not colliding
 SLIP_LIMIT = 0.01  # m the object may move in the hand
 SLIP_TURN = 0.2  # rad
+APPROACH_REACH = 0.005  # m: how close to the grasp pose the hand must get
 SETTLE_SECONDS = 0.1
 
 
@@ -178,6 +179,11 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
         )
         if reason is not None:
             return finish(reason, world)
+        # A hand stopped short of the grasp (its palm resting on the object, say) would
+        # grasp somewhere else than the pose being recorded.
+        T_reached = hand.pose(world, state)
+        if np.linalg.norm(T_reached[:3, 3] - T_world_grasp[:3, 3]) > APPROACH_REACH:
+            return finish("collision on approach", world)
 
         hand.close(world, state)
         wait_fingers(world, hand, state, max_seconds=1.5)
