@@ -9,6 +9,7 @@ folder, so an error leaves the previous model (or nothing) behind, never a half 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -40,7 +41,7 @@ from manipcli.objects.urdf import write_urdf
 CONVEX_SHAPES = ("box", "cylinder", "sphere", "capsule", "cone")
 #: bump when a change of this module changes the models it writes (stale-model detection)
 ALGORITHM_VERSION = 1
-NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_-]{0,39}$")
+NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]{0,39}")
 DEFAULT_COLOR = (0.6, 0.6, 0.6, 1.0)
 # Meshes smaller than this (m) after scaling get a warning: probably wrong units.
 SMALL_OBJECT = 0.005
@@ -66,7 +67,7 @@ last_timings = BuildTimings()
 
 def validate_name(name: str) -> str:
     """``name`` if it is a short lowercase model name, else BadInput."""
-    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
         raise BadInput(
             f"invalid object name {name!r}",
             "use 1-40 lowercase letters, digits, '_' or '-', starting with a letter or digit "
@@ -81,9 +82,13 @@ def _check_positive(value: float | None, option: str, example: str) -> float | N
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise BadInput(f"{option} must be a number, got {value!r}", f"e.g. {option} {example}") from None
+        raise BadInput(
+            f"{option} must be a number, got {value!r}", f"e.g. {option} {example}"
+        ) from None
     if not math.isfinite(v) or v <= 0:
-        raise BadInput(f"{option} must be a finite positive number, got {value}", f"e.g. {option} {example}")
+        raise BadInput(
+            f"{option} must be a finite positive number, got {value}", f"e.g. {option} {example}"
+        )
     return v
 
 
@@ -95,10 +100,16 @@ def _canonical_color(color) -> tuple[float, float, float, float] | None:
 
 
 def _one_source(mesh_file, primitive, composite_file) -> str:
-    given = [k for k, v in (("mesh", mesh_file), ("primitive", primitive), ("composite", composite_file)) if v is not None]
+    given = [
+        k
+        for k, v in (("mesh", mesh_file), ("primitive", primitive), ("composite", composite_file))
+        if v is not None
+    ]
     if len(given) != 1:
         problem = "no object source given" if not given else "more than one object source given"
-        raise BadInput(problem, "give exactly one of --mesh FILE, --primitive SPEC or --composite FILE")
+        raise BadInput(
+            problem, "give exactly one of --mesh FILE, --primitive SPEC or --composite FILE"
+        )
     return given[0]
 
 
@@ -195,7 +206,10 @@ def recompute_input_hash(model: ObjectModel, config: ModelObjectConfig) -> str:
         return model_input_hash(primitive=model.source["spec"], config=config, **kwargs)
     src = model.source_path
     if src is None or not src.is_file():
-        raise BadInput(f"object model {model.root} has no copy of its source", f"re-run `manip model-object {model.name} ...`")
+        raise BadInput(
+            f"object model {model.root} has no copy of its source",
+            f"re-run `manip model-object {model.name} ...`",
+        )
     if kind == "mesh":
         return model_input_hash(mesh_file=src, config=config, **kwargs)
     return model_input_hash(composite_file=src, config=config, **kwargs)
@@ -313,7 +327,11 @@ def build_model(
             p.apply_scale(scale_v)
         warnings.append(
             f"scaled by {scale_v:g} (--scale): {size:.4g} → {size * scale_v:.4g} m across"
-            + (" (the source looked like millimetres)" if size > config.millimetre_threshold else "")
+            + (
+                " (the source looked like millimetres)"
+                if size > config.millimetre_threshold
+                else ""
+            )
         )
     elif scale_v == 1.0 and size > config.millimetre_threshold:
         warnings.append(f"kept the size, {size:.4g} m across, as --scale 1 asked")
@@ -335,7 +353,9 @@ def build_model(
     t = timings.add("mass", t)
 
     # ---- symmetry, poses, distance field, convex parts
-    distance = SurfaceDistance(solid, spacing=min(config.sdf_resolution / 4.0, config.symmetry_tolerance / 3.0))
+    distance = SurfaceDistance(
+        solid, spacing=min(config.sdf_resolution / 4.0, config.symmetry_tolerance / 3.0)
+    )
     t = timings.add("distance_index", t)
     override = options.get("symmetry", file_symmetry)
     if override is not None:
@@ -385,7 +405,9 @@ def build_model(
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=out_root))
     try:
         write_obj(tmp / FILE_KEYS["collision_mesh"], solid)
-        write_obj_groups(tmp / FILE_KEYS["convex_parts"], hulls, names=[f"hull_{i}" for i in range(len(hulls))])
+        write_obj_groups(
+            tmp / FILE_KEYS["convex_parts"], hulls, names=[f"hull_{i}" for i in range(len(hulls))]
+        )
         write_urdf(
             tmp / FILE_KEYS["urdf"],
             name=name,
@@ -407,10 +429,8 @@ def build_model(
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         if created_root:
-            try:
+            with contextlib.suppress(OSError):
                 out_root.rmdir()  # only if still empty
-            except OSError:
-                pass
         raise
     timings.add("write", t)
     global last_timings

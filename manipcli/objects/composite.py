@@ -90,7 +90,9 @@ def _parse_part(table: object, index: int, unit: float, where: str) -> Part:
         raise BadInput(f"{label} is not a table", "write each part as a [[part]] table")
     shape = table.get("shape")
     if shape is None:
-        raise BadInput(f"{label} has no 'shape'", "add shape = \"box\" (or " + ", ".join(SHAPE_KEYS) + ")")
+        raise BadInput(
+            f"{label} has no 'shape'", 'add shape = "box" (or ' + ", ".join(SHAPE_KEYS) + ")"
+        )
     if shape not in SHAPE_KEYS:
         near = closest(str(shape), list(SHAPE_KEYS))
         raise BadInput(
@@ -130,8 +132,8 @@ def _parse_part(table: object, index: int, unit: float, where: str) -> Part:
     operation = table.get("operation", "union")
     if operation not in OPERATIONS:
         raise BadInput(
-            f"{label}: 'operation' must be \"union\" or \"difference\", got {operation!r}",
-            "use operation = \"difference\" to carve the part out of the solid so far",
+            f'{label}: \'operation\' must be "union" or "difference", got {operation!r}',
+            'use operation = "difference" to carve the part out of the solid so far',
         )
     return Part(
         shape=shape,
@@ -148,15 +150,21 @@ def parse_composite(text: str, where: str = "composite file") -> CompositeSpec:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{where} is not valid TOML ({exc})", "fix the syntax at that line") from None
+        raise BadInput(
+            f"{where} is not valid TOML ({exc})", "fix the syntax at that line"
+        ) from None
     for key in doc:
         if key not in TOP_KEYS:
             near = closest(key, list(TOP_KEYS))
             hint = f"did you mean '{near}'? " if near else ""
-            raise BadInput(f"{where}: unknown key '{key}'", f"{hint}valid keys: " + ", ".join(TOP_KEYS))
+            raise BadInput(
+                f"{where}: unknown key '{key}'", f"{hint}valid keys: " + ", ".join(TOP_KEYS)
+            )
     version = doc.get("schema_version")
     if version is None:
-        raise BadInput(f"{where} has no schema_version", f"add schema_version = {SCHEMA_VERSION} at the top")
+        raise BadInput(
+            f"{where} has no schema_version", f"add schema_version = {SCHEMA_VERSION} at the top"
+        )
     if not isinstance(version, int) or isinstance(version, bool) or version != SCHEMA_VERSION:
         raise BadInput(
             f"{where} has schema_version {version!r}; this manip reads version {SCHEMA_VERSION}",
@@ -164,12 +172,14 @@ def parse_composite(text: str, where: str = "composite file") -> CompositeSpec:
         )
     units = doc.get("units", "m")
     if units not in UNITS:
-        raise BadInput(f"{where}: units must be \"m\" or \"mm\", got {units!r}", "set units = \"m\"")
+        raise BadInput(f'{where}: units must be "m" or "mm", got {units!r}', 'set units = "m"')
     color = None if "color" not in doc else parse_color(doc["color"], f"{where}: color")
     mass = doc.get("mass")
     if mass is not None:
         if not _is_number(mass) or not math.isfinite(mass) or mass <= 0:
-            raise BadInput(f"{where}: mass must be a positive number of kg, got {mass!r}", "e.g. mass = 1.2")
+            raise BadInput(
+                f"{where}: mass must be a positive number of kg, got {mass!r}", "e.g. mass = 1.2"
+            )
         mass = float(mass)
     symmetry = None
     if "symmetry" in doc:
@@ -179,7 +189,7 @@ def parse_composite(text: str, where: str = "composite file") -> CompositeSpec:
             raise BadInput(f"{where}: {exc.problem}", exc.fix) from None
     description = doc.get("description", "")
     if not isinstance(description, str):
-        raise BadInput(f"{where}: description must be a string", "quote it: description = \"...\"")
+        raise BadInput(f"{where}: description must be a string", 'quote it: description = "..."')
     tables = doc.get("part")
     if not tables:
         raise BadInput(f"{where} has no parts", "add at least one [[part]] table")
@@ -206,7 +216,9 @@ def read_composite(path: Path) -> tuple[CompositeSpec, bytes]:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
-        raise BadInput(f"composite file {path} is not a text (UTF-8) file", "give a TOML file") from None
+        raise BadInput(
+            f"composite file {path} is not a text (UTF-8) file", "give a TOML file"
+        ) from None
     return parse_composite(text, where=str(path)), data
 
 
@@ -238,7 +250,9 @@ def build_solid(parts: tuple[Part, ...] | list[Part], where: str = "composite") 
     assert solid is not None
     solid = trimesh.Trimesh(solid.vertices, solid.faces, process=True)
     if not solid.is_watertight:  # manifold3d's output is closed; this guards the engine
-        raise BadInput(f"{where}: the boolean operations did not give a closed solid", "simplify the parts")
+        raise BadInput(
+            f"{where}: the boolean operations did not give a closed solid", "simplify the parts"
+        )
     return solid
 
 

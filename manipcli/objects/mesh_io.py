@@ -70,7 +70,8 @@ def read_mesh_file(path: Path) -> tuple[trimesh.Trimesh, bytes, list[str]]:
     if mesh is None or len(mesh.faces) == 0:
         raise BadInput(
             f"mesh file {path} contains no triangles",
-            "export the surface as a triangle mesh (not a point cloud or lines)",
+            f"check that it is a valid {fmt.upper()} file of triangles (not a point cloud or "
+            "lines) and export it again",
         )
     if fmt == "glb":
         mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)

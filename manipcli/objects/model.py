@@ -41,7 +41,7 @@ FILE_KEYS = {
 SOURCE_KINDS = ("mesh", "primitive", "composite")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: identity equality, hashable
 class StablePose:
     """A resting pose on a table and how likely a random drop ends in it."""
 
@@ -49,7 +49,7 @@ class StablePose:
     probability: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: identity equality, hashable
 class ObjectModel:
     """An object model loaded from its folder (see the module docstring)."""
 
@@ -76,7 +76,7 @@ class ObjectModel:
     volume: float = 0.0  # m³
     description: str = ""
     options: dict = field(default_factory=dict)  # the model-object options that were given
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def urdf_path(self) -> Path:
@@ -215,7 +215,10 @@ def load_model(root: Path, *, name: str | None = None) -> ObjectModel:
     volume = _number(doc, "volume", fail, positive=True) if "volume" in doc else 0.0
     com = _array(doc, "center_of_mass", (3,), fail)
     inertia = _array(doc, "inertia", (3, 3), fail)
-    if not np.allclose(inertia, inertia.T, rtol=1e-6, atol=1e-12) or np.linalg.eigvalsh(inertia).min() < -1e-12:
+    if (
+        not np.allclose(inertia, inertia.T, rtol=1e-6, atol=1e-12)
+        or np.linalg.eigvalsh(inertia).min() < -1e-12
+    ):
         raise fail("'inertia' is not a symmetric positive semi-definite matrix")
     extents = _array(doc, "extents", (3,), fail)
     bounds = _array(doc, "bounds", (2, 3), fail)

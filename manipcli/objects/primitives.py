@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
 import trimesh
 
 from manipcli.errors import BadInput
@@ -149,4 +148,3 @@ def part_table(part: Part) -> dict:
     if part.operation != "union":
         table["operation"] = part.operation
     return table
-

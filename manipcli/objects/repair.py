@@ -122,6 +122,9 @@ def repair_mesh(mesh: trimesh.Trimesh, label: str = "mesh") -> tuple[trimesh.Tri
     mesh = _clean(mesh)
     if len(mesh.faces) == 0:
         raise BadInput(f"{label} has only degenerate triangles (no area)", _FIX)
+    extents = np.asarray(mesh.extents)
+    if extents.min() <= 1e-6 * extents.max():
+        raise BadInput(f"{label} is flat (zero thickness), so it encloses no volume", _FIX)
     if len(mesh.faces) < n_faces:
         notes.append(f"removed {n_faces - len(mesh.faces)} degenerate or duplicate triangles")
 
@@ -176,7 +179,9 @@ def repair_mesh(mesh: trimesh.Trimesh, label: str = "mesh") -> tuple[trimesh.Tri
     # overlapping bodies would count their shared volume twice in the mass properties
     merged = trimesh.boolean.union(solids, engine="manifold")
     if not merged.is_watertight or merged.volume <= 0:
-        raise BadInput(f"{label}: its {len(solids)} bodies could not be merged into one solid", _FIX)
+        raise BadInput(
+            f"{label}: its {len(solids)} bodies could not be merged into one solid", _FIX
+        )
     merged = trimesh.Trimesh(merged.vertices, merged.faces, process=False)
     remaining = len(merged.split(only_watertight=False, repair=False))
     if remaining == len(solids):

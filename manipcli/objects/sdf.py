@@ -22,6 +22,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
+from manipcli.errors import BadInput
+
 # Candidate samples per query: at the finest level (points near the surface, where accuracy
 # matters most and there are few points) and at the coarser ones.
 _K_NEAR = 16
@@ -30,7 +32,7 @@ _K_FAR = 8
 _MAX_SAMPLES = 400_000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays inside: identity equality, hashable
 class SignedDistanceField:
     """A signed distance field on a regular grid, negative inside the object.
 
@@ -82,7 +84,9 @@ class SignedDistanceField:
 
     def grid_points(self) -> np.ndarray:
         """(nx, ny, nz, 3) float: the position of every value."""
-        axes = [self.origin[a] + self.resolution * np.arange(self.values.shape[a]) for a in range(3)]
+        axes = [
+            self.origin[a] + self.resolution * np.arange(self.values.shape[a]) for a in range(3)
+        ]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
 
     def save(self, path: Path) -> None:
@@ -106,7 +110,9 @@ class SignedDistanceField:
             origin = np.array(data["origin"], dtype=float)
             resolution = float(data["resolution"])
         if values.ndim != 3 or values.dtype != np.float32 or min(values.shape) < 2:
-            raise ValueError(f"values must be a 3-D float32 grid, got {values.dtype} {values.shape}")
+            raise ValueError(
+                f"values must be a 3-D float32 grid, got {values.dtype} {values.shape}"
+            )
         if origin.shape != (3,) or not np.isfinite(origin).all():
             raise ValueError("origin must be 3 finite numbers")
         if not (np.isfinite(resolution) and resolution > 0):
@@ -128,7 +134,8 @@ def surface_samples(triangles: np.ndarray, spacing: float) -> tuple[np.ndarray, 
     f = len(tri)
     # edge j is opposite vertex j
     lengths = np.stack(
-        [np.linalg.norm(tri[:, (j + 2) % 3] - tri[:, (j + 1) % 3], axis=1) for j in range(3)], axis=1
+        [np.linalg.norm(tri[:, (j + 2) % 3] - tri[:, (j + 1) % 3], axis=1) for j in range(3)],
+        axis=1,
     )
     apex = np.argmax(lengths, axis=1)
     rows = np.arange(f)
@@ -147,14 +154,11 @@ def surface_samples(triangles: np.ndarray, spacing: float) -> tuple[np.ndarray, 
     j = local % (n2[owner] + 1)
     keep = i * n2[owner] + j * n1[owner] <= n1[owner] * n2[owner]
     owner, i, j = owner[keep], i[keep], j[keep]
-    grid = (
-        a[owner]
-        + (i / n1[owner])[:, None] * e1[owner]
-        + (j / n2[owner])[:, None] * e2[owner]
-    )
+    grid = a[owner] + (i / n1[owner])[:, None] * e1[owner] + (j / n2[owner])[:, None] * e2[owner]
     # the longest edge b-c, which the cut grid only touches at its ends
     owner3 = np.repeat(rows, n3 + 1)
-    t = (np.arange(int((n3 + 1).sum())) - np.repeat(np.cumsum(n3 + 1) - (n3 + 1), n3 + 1)) / n3[owner3]
+    step = np.arange(int((n3 + 1).sum())) - np.repeat(np.cumsum(n3 + 1) - (n3 + 1), n3 + 1)
+    t = step / n3[owner3]
     edge = b[owner3] + t[:, None] * (c - b)[owner3]
     return np.concatenate([grid, edge]), np.concatenate([owner, owner3])
 
@@ -211,8 +215,8 @@ class SurfaceDistance:
             sel = np.nonzero(level == L)[0]
             if len(sel) == 0:
                 continue
-            cand = idx[sel] if L == coarse else self._query(L, points[sel])[1]
-            out[sel] = self._exact(points[sel], self._levels[L][2][cand])
+            near, cand = (dist[sel], idx[sel]) if coarse == L else self._query(L, points[sel])
+            out[sel] = self._exact(points[sel], self._levels[L][2][cand], near[:, 0])
         return out
 
     def _query(self, level: int, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -222,8 +226,14 @@ class SurfaceDistance:
         dist, idx = tree.query(points, k=k, workers=-1)
         return dist.reshape(len(points), k), idx.reshape(len(points), k)
 
-    def _exact(self, points: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-        """(n,) smallest exact distance from each point to its (n, k) candidate triangles."""
+    def _exact(
+        self, points: np.ndarray, candidates: np.ndarray, fallback: np.ndarray
+    ) -> np.ndarray:
+        """(n,) smallest exact distance from each point to its (n, k) candidate triangles.
+
+        ``fallback`` (n,): the distance to the nearest sample, used if every candidate of a
+        point is degenerate.
+        """
         tri = np.sort(candidates, axis=1)
         # each (point, triangle) pair once: neighbouring samples often share a triangle
         first = np.ones_like(tri, dtype=bool)
@@ -233,12 +243,16 @@ class SurfaceDistance:
         with np.errstate(divide="ignore", invalid="ignore"):  # degenerate slivers give NaN
             closest = trimesh.triangles.closest_point(self.triangles[tris], points[rows])
             dist = np.linalg.norm(closest - points[rows], axis=1)
-        # a NaN (a zero-area triangle) must not win the minimum; every point keeps at least
-        # the distance to its nearest sample, an upper bound by spacing
+        # a NaN (a zero-area triangle) must not win the minimum
         dist = np.where(np.isfinite(dist), dist, np.inf)
         # rows is sorted, so each point's pairs are one contiguous run
         starts = np.concatenate([[0], np.nonzero(np.diff(rows))[0] + 1])
-        return np.minimum.reduceat(dist, starts)
+        best = np.minimum.reduceat(dist, starts)
+        return np.where(np.isfinite(best), best, fallback)
+
+
+#: the largest grid compute_sdf builds (64 MB of float32)
+MAX_VOXELS = 16_000_000
 
 
 def compute_sdf(
@@ -251,20 +265,27 @@ def compute_sdf(
     """Signed distance field of a watertight ``mesh`` over its bounds plus ``padding``.
 
     The grid is centred on the bounding box and holds at least two points per axis.
-    ``distance`` reuses an existing ``SurfaceDistance`` of the same mesh.
+    ``distance`` reuses an existing ``SurfaceDistance`` of the same mesh. Raises BadInput
+    when the grid would exceed ``MAX_VOXELS``.
     """
-    if distance is None:
-        distance = SurfaceDistance(mesh, spacing=resolution / 4.0)
     lo, hi = np.asarray(mesh.bounds, dtype=float)
     span = (hi - lo) + 2.0 * padding
     n = np.maximum(np.ceil(span / resolution).astype(np.int64) + 1, 2)
+    if int(np.prod(n)) > MAX_VOXELS:
+        raise BadInput(
+            f"the distance field of an object {np.max(hi - lo):.3g} m across at {resolution} m "
+            f"would need {int(np.prod(n)):,} voxels",
+            "check the object's units (--scale) or raise model_object.sdf_resolution",
+        )
+    if distance is None:
+        distance = SurfaceDistance(mesh, spacing=resolution / 4.0)
     origin = (lo + hi) / 2.0 - resolution * (n - 1) / 2.0
-    field = SignedDistanceField(np.zeros(tuple(n), dtype=np.float32), origin, float(resolution))
-    points = field.grid_points().reshape(-1, 3)
-    values = np.empty(len(points))
-    for start in range(0, len(points), chunk):
-        part = points[start : start + chunk]
+    values = np.empty(int(np.prod(n)))
+    for start in range(0, len(values), chunk):
+        flat = np.arange(start, min(start + chunk, len(values)))
+        part = origin + resolution * np.column_stack(np.unravel_index(flat, tuple(n)))
         d = distance(part)
-        inside = mesh.contains(part)
-        values[start : start + chunk] = np.where(inside, -d, d)
-    return SignedDistanceField(values.reshape(tuple(n)).astype(np.float32), origin, float(resolution))
+        values[flat] = np.where(mesh.contains(part), -d, d)
+    return SignedDistanceField(
+        values.reshape(tuple(n)).astype(np.float32), origin, float(resolution)
+    )

@@ -49,7 +49,7 @@ def parse_symmetry(text: str) -> tuple[str, int]:
 
 
 def symmetry_label(order: int) -> str:
-    """"Cinf" for order 0, else "Cn"."""
+    """ "Cinf" for order 0, else "Cn"."""
     return "Cinf" if order == 0 else f"C{order}"
 
 

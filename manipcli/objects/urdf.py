@@ -31,16 +31,16 @@ def urdf_text(
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "origin", xyz=_vec(center_of_mass), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{float(mass):.9g}")
-    I = np.asarray(inertia, dtype=float)  # noqa: E741 (the usual name of an inertia tensor)
+    tensor = np.asarray(inertia, dtype=float)
     ET.SubElement(
         inertial,
         "inertia",
-        ixx=f"{I[0, 0]:.9g}",
-        ixy=f"{I[0, 1]:.9g}",
-        ixz=f"{I[0, 2]:.9g}",
-        iyy=f"{I[1, 1]:.9g}",
-        iyz=f"{I[1, 2]:.9g}",
-        izz=f"{I[2, 2]:.9g}",
+        ixx=f"{tensor[0, 0]:.9g}",
+        ixy=f"{tensor[0, 1]:.9g}",
+        ixz=f"{tensor[0, 2]:.9g}",
+        iyy=f"{tensor[1, 1]:.9g}",
+        iyz=f"{tensor[1, 2]:.9g}",
+        izz=f"{tensor[2, 2]:.9g}",
     )
     visual = ET.SubElement(link, "visual")
     ET.SubElement(visual, "origin", xyz="0 0 0", rpy="0 0 0")

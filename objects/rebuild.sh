@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Rebuild the built-in object library and its parallel-jaw grasps with manip's own
+# commands, from each objects/<name>/source.toml. Run from the repository root:
+#   bash objects/rebuild.sh            # every object
+#   bash objects/rebuild.sh drill can  # some
+# Models are written in place (objects/<name>/, source.toml is kept); grasps are
+# sampled and verified in pybullet into grasps/<name>.toml (seeded: reproducible).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+names=("$@")
+if [ ${#names[@]} -eq 0 ]; then
+  for spec in objects/*/source.toml; do names+=("$(basename "$(dirname "$spec")")"); done
+fi
+runs=$(mktemp -d)
+for name in "${names[@]}"; do
+  manip model-object "$name" --composite "objects/$name/source.toml" --out objects --runs-dir "$runs" -q
+  rm -f "grasps/$name.toml"
+  manip record-grasp "$name" --hand parallel-jaw --sample 24 --verify --seed 1 --runs-dir "$runs" -q
+done
+rm -rf "$runs"
