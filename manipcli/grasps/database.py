@@ -36,10 +36,7 @@ Files are written atomically (a ``.tmp-`` sibling renamed into place).
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import tempfile
 import tomllib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -50,6 +47,7 @@ import numpy as np
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from manipcli import atomic
 from manipcli.errors import BadInput, unknown
 from manipcli.transforms import xyz_rpy_from_T
 
@@ -321,18 +319,7 @@ def save_database(db: GraspDatabase, path: Path | str) -> Path:
     if len(set(names)) != len(names):
         raise ValueError(f"grasp names must be unique, got {names}")
     text = tomli_w.dumps(database_to_dict(db))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    atomic.write_text(path, text)
     return path
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
+from manipcli import atomic
 from manipcli.config import ModelObjectConfig
 from manipcli.errors import BadInput
 from manipcli.objects import composite as composite_mod
@@ -402,7 +403,7 @@ def build_model(
     # ---- write into a temporary sibling, then swap it in
     created_root = not out_root.exists()
     out_root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=out_root))
+    tmp = atomic.temporary_dir(final)
     try:
         write_obj(tmp / FILE_KEYS["collision_mesh"], solid)
         write_obj_groups(

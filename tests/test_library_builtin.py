@@ -1,0 +1,45 @@
+"""The built-in library as installed: every model loads, is fresh, and its grasps match it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from manipcli.config import ModelObjectConfig, resolve
+from manipcli.grasps.database import load_database
+from manipcli.library import find_grasps, find_object, object_names
+from manipcli.objects.build import recompute_input_hash
+
+REPO = Path(__file__).resolve().parents[1]
+SPECS = sorted(p.parent.name for p in (REPO / "objects").glob("*/source.toml"))
+
+
+@pytest.fixture(scope="module")
+def resolved(tmp_path_factory):
+    # an empty working directory: only the installed library is found
+    return resolve(env={}, cwd=tmp_path_factory.mktemp("cwd"))
+
+
+def test_every_spec_has_a_built_model(resolved):
+    assert len(SPECS) == 17
+    assert set(SPECS) <= set(object_names(resolved))
+
+
+@pytest.mark.parametrize("name", SPECS)
+def test_model_is_fresh(resolved, name):
+    """A model rebuilt from its own source would have the same input hash: not stale."""
+    model = find_object(name, resolved)
+    assert recompute_input_hash(model, ModelObjectConfig()) == model.input_hash, (
+        f"objects/{name} is stale: run `bash objects/rebuild.sh {name}`"
+    )
+
+
+@pytest.mark.parametrize("name", SPECS)
+def test_grasps_were_recorded_for_this_model(resolved, name):
+    path = find_grasps(name, resolved)
+    if path is None:
+        pytest.skip(f"no parallel-jaw grasp holds {name} (see objects/README.md)")
+    db = load_database(path)
+    assert not db.is_stale(find_object(name, resolved).input_hash)
+    assert db.grasps and all(g.verified for g in db.grasps)
