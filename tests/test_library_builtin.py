@@ -35,11 +35,16 @@ def test_model_is_fresh(resolved, name):
     )
 
 
-@pytest.mark.parametrize("name", SPECS)
+# objects/README.md says why no parallel-jaw grasp holds these two
+WITHOUT_GRASPS = {"bowl", "marker"}
+
+
+def test_only_the_documented_objects_lack_grasps(resolved):
+    assert {n for n in SPECS if find_grasps(n, resolved) is None} == WITHOUT_GRASPS
+
+
+@pytest.mark.parametrize("name", sorted(set(SPECS) - WITHOUT_GRASPS))
 def test_grasps_were_recorded_for_this_model(resolved, name):
-    path = find_grasps(name, resolved)
-    if path is None:
-        pytest.skip(f"no parallel-jaw grasp holds {name} (see objects/README.md)")
-    db = load_database(path)
+    db = load_database(find_grasps(name, resolved))
     assert not db.is_stale(find_object(name, resolved).input_hash)
-    assert db.grasps and all(g.verified for g in db.grasps)
+    assert db.grasps and all(g.verified and g.hand == "parallel-jaw" for g in db.grasps)
