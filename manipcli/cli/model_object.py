@@ -107,6 +107,9 @@ def model_object(
         "object",
         triangles=[foxglove.triangles(np.eye(4), mesh_.vertices, mesh_.faces, model.color)],
     )
+    inv.writer.write(
+        "/tf", "foxglove.FrameTransform", foxglove.frame_transform(np.eye(4), "world", "object")
+    )
     inv.writer.write("/object/scene", "foxglove.SceneUpdate", foxglove.scene_update([entity]))
 
     from rich.table import Table

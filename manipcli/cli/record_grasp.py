@@ -55,6 +55,10 @@ def _publish(inv: Invocation, model, grasps, kept_names: set[str]) -> None:
                 metadata={"hand": g.hand, "source": g.source},
             )
         )
+    # the object rests on the table at the world origin, as --verify places it
+    inv.writer.write(
+        "/tf", "foxglove.FrameTransform", foxglove.frame_transform(np.eye(4), "world", "object")
+    )
     inv.writer.write("/grasps/scene", "foxglove.SceneUpdate", foxglove.scene_update(entities))
     kept = [g for g in grasps if g.name in kept_names]
     inv.writer.write(
