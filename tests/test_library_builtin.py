@@ -48,3 +48,11 @@ def test_grasps_were_recorded_for_this_model(resolved, name):
     db = load_database(find_grasps(name, resolved))
     assert not db.is_stale(find_object(name, resolved).input_hash)
     assert db.grasps and all(g.verified and g.hand == "parallel-jaw" for g in db.grasps)
+
+
+def test_builtin_object_source_conforms():
+    from manip_plugins.objects.library import LibraryObjectSource
+
+    from manipcli.testing import check_object_source
+
+    check_object_source(LibraryObjectSource)

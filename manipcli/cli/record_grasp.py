@@ -18,8 +18,8 @@ def _grasp_table(title: str, grasps: list[dict], rejected: list[dict] | None = N
     for col in ("grasp", *(["hand"] if show_hand else []), "x y z (cm)", "rpy (°)", "outcome"):
         table.add_column(col, no_wrap=True)
     for g in grasps:
-        xyz = " ".join(f"{v * 100:+.1f}" for v in g["grasp_xyz_rpy"][:3])
-        rpy = " ".join(f"{math.degrees(v):+.0f}" for v in g["grasp_xyz_rpy"][3:])
+        xyz = " ".join(f"{round(v * 100, 1) + 0.0:+.1f}" for v in g["grasp_xyz_rpy"][:3])
+        rpy = " ".join(f"{round(math.degrees(v)):+d}" for v in g["grasp_xyz_rpy"][3:])
         if "slip_mm" in g:
             outcome = f"[green]held[/green], slip {g['slip_mm']:.1f} mm"
         else:
