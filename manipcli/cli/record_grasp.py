@@ -131,7 +131,13 @@ def record_grasp(
             )
         shown = db.for_hand(hand) if hand else list(db.grasps)
         summaries = [g.summary() for g in shown]
-        inv.show(_grasp_table(f"grasps of {obj}" + (f" for {hand}" if hand else ""), summaries))
+        if summaries:
+            inv.show(_grasp_table(f"grasps of {obj}" + (f" for {hand}" if hand else ""), summaries))
+        else:
+            inv.show(
+                f"no grasps recorded for {obj}; add some with "
+                f"`manip record-grasp {obj} --hand HAND --sample 20 --verify`"
+            )
         return {
             "object": obj,
             "database": str(existing_path) if existing_path else None,
