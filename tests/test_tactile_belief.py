@@ -1,0 +1,455 @@
+"""The belief state, its update (Eq. 1) and the goal risk, without a simulator.
+
+Observation tables and observations are stand-ins with the contract's attributes
+(docs: api-tactile), so these tests do not depend on the precompute or the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import trimesh
+
+from manipcli.grasps.database import GoalRegion
+from manipcli.objects.sdf import compute_sdf
+from manipcli.tactile.belief import (
+    LOW_UNCERTAINTY,
+    Belief,
+    BeliefParams,
+    initial_belief,
+    risk,
+    update,
+)
+from manipcli.tactile.grid import GridSpec, compose, planar_from_T, relative
+from manipcli.tactile.likelihood import ObservationParams, log_likelihood, sdf_sampler
+from manipcli.tactile.transition import (
+    TransitionParams,
+    bump,
+    bump_grid,
+    push,
+    transition,
+)
+from manipcli.transforms import T_planar, inv
+
+BOX = (0.10, 0.06, 0.04)  # x, y, z extents (m); C2 about z
+INFO = SimpleNamespace(name="info-0", kind="info", rotate=0.0)
+
+
+@pytest.fixture(scope="module")
+def box_sdf():
+    mesh = trimesh.creation.box(BOX)
+    mesh.apply_translation((0.0, 0.0, BOX[2] / 2))  # object frame origin on the table
+    return compute_sdf(mesh, resolution=0.004, padding=0.03)
+
+
+def make_table(grid: GridSpec, k: int = 5, fingers: int = 3) -> SimpleNamespace:
+    """An uninformative table: no depth anywhere."""
+    return SimpleNamespace(
+        wrt="info-0",
+        grid=grid,
+        path_u=np.linspace(0.0, 2.0, k),
+        depth_profile=np.zeros((*grid.shape, k), np.float32),
+        finger_depth=np.zeros((*grid.shape, fingers), np.float32),
+    )
+
+
+def reading(T_world_obj, point_obj, normal_obj, kind="fingertip", sensor="f1_tip"):
+    R = T_world_obj[:3, :3]
+    return SimpleNamespace(
+        sensor=sensor,
+        kind=kind,
+        position=R @ np.asarray(point_obj, float) + T_world_obj[:3, 3],
+        normal=R @ np.asarray(normal_obj, float),
+    )
+
+
+def observation(T_est, contacts=(), arm_contact=False, stop_u=2.0):
+    return SimpleNamespace(
+        wrt="info-0",
+        T_world_obj_est=T_est,
+        stop_u=stop_u,
+        arm_contact=arm_contact,
+        T_world_hand=np.eye(4),
+        joints=np.zeros(7),
+        contacts=tuple(contacts),
+    )
+
+
+def face_readings(T_world_true):
+    """Fingertip readings on the +x face (two, apart in y) and the +y face, a pad on +y."""
+    hx, hy, hz = (e / 2 for e in BOX)
+    return [
+        reading(T_world_true, (hx, 0.015, hz), (1, 0, 0)),
+        reading(T_world_true, (hx, -0.015, hz), (1, 0, 0)),
+        reading(T_world_true, (0.01, hy, hz), (0, 1, 0)),
+        reading(T_world_true, (-0.02, hy, 0.01), (0, 1, 0), kind="pad", sensor="palm"),
+    ]
+
+
+# ------------------------------------------------------------------------------------
+# grid
+
+
+def test_grid_from_uncertainty_spans_three_sigma_and_clips_theta_to_the_period():
+    g = GridSpec.from_uncertainty((0.01, 0.02, math.radians(3)), symmetry_order=1)
+    assert g.n == (31, 31, 25)
+    assert g.axis(0)[-1] == pytest.approx(0.03) and g.axis(1)[0] == pytest.approx(-0.06)
+    assert g.axis(2)[-1] == pytest.approx(math.radians(9))
+    assert not g.theta_wraps
+    # C2 at 30°: ±90° would exceed the period π, so the θ cells tile it and wrap
+    g2 = GridSpec.from_uncertainty((0.05, 0.05, math.radians(30)), symmetry_order=2)
+    assert g2.step[2] == pytest.approx(math.pi / 25) and g2.theta_wraps
+    # C∞: one θ cell, θ ignored
+    ginf = GridSpec.from_uncertainty(LOW_UNCERTAINTY, symmetry_order=0)
+    assert ginf.n[2] == 1 and ginf.theta_period == 0
+    idx, inside = ginf.nearest_index(np.array([0.0, 0.0, 2.0]))
+    assert idx[2] == 0 and inside
+
+
+def test_theta_wraps_with_the_symmetry_period():
+    g = GridSpec((3, 3, 10), (0.01, 0.01, math.pi / 10), math.pi)
+    # just past +π/2 is just past -π/2: the first cell; 3π/2 past a cell is the cell itself
+    idx, inside = g.nearest_index(np.array([[0, 0, math.pi / 2 + 0.2], [0, 0, 0.0]]))
+    assert inside.all()
+    assert idx[0, 2] == int(np.argmin(np.abs(g.axis(2) - (-math.pi / 2 + 0.2))))
+    i_a, _ = g.nearest_index(np.array([0, 0, g.axis(2)[3] + math.pi]))
+    assert i_a[2] == 3
+    # an interval θ axis clips and says so
+    gi = GridSpec((3, 3, 5), (0.01, 0.01, 0.05), 2 * math.pi)
+    idx, inside = gi.nearest_index(np.array([0.0, 0.0, 1.0]))
+    assert idx[2] == 4 and not inside
+
+
+def test_planar_compose_and_relative_match_the_transforms():
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(-1, 1, (2, 3))
+    T = T_planar(*a) @ T_planar(*b)
+    c = compose(a, b)
+    np.testing.assert_allclose(T_planar(*c), T, atol=1e-12)
+    r = relative(a, b)
+    np.testing.assert_allclose(T_planar(*r), inv(T_planar(*a)) @ T_planar(*b), atol=1e-12)
+    np.testing.assert_allclose(planar_from_T(T_planar(*a)), a, atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------
+# belief
+
+
+def test_initial_belief_is_a_normalised_discretised_gaussian():
+    sigma = LOW_UNCERTAINTY
+    g = GridSpec.from_uncertainty(sigma)
+    b = initial_belief(g, (0.4, -0.1, 0.2), sigma)
+    assert b.p.shape == (31, 31, 25) and b.p.min() >= 0
+    assert b.p.sum() == pytest.approx(1.0)
+    assert b.map_index() == (15, 15, 12)
+    np.testing.assert_allclose(b.map_pose(), (0.4, -0.1, 0.2), atol=1e-12)
+    # ±3σ truncation removes ~3 % of the variance per axis
+    np.testing.assert_allclose(np.sqrt(b.variances()), sigma, rtol=0.05)
+    assert b.marginal_xy().sum() == pytest.approx(1.0)
+    # the entropy of a discretised Gaussian ≈ its differential entropy minus log cell volume
+    h = 0.5 * np.log((2 * np.pi * np.e) ** 3 * np.prod(np.square(sigma)))
+    assert b.entropy() == pytest.approx(h - np.log(np.prod(g.step)), abs=0.1)
+
+
+def test_initial_belief_on_a_wrapping_axis_is_a_wrapped_gaussian():
+    g = GridSpec((3, 3, 12), (0.01, 0.01, math.pi / 12), math.pi)
+    b = initial_belief(g, (0, 0, 0), (0.01, 0.01, 10.0))  # σθ ≫ the period: uniform θ
+    m = b.p.sum(axis=(0, 1))
+    np.testing.assert_allclose(m, m.mean(), rtol=1e-6)
+
+
+def test_uninformative_observation_changes_nothing():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.3, 0.2, 0.1), LOW_UNCERTAINTY)
+    obs = observation(T_planar(*b.map_pose()))  # no contact, move completed
+    out = update(b, INFO, obs, make_table(g), None)
+    np.testing.assert_allclose(out.p, b.p, atol=1e-15)
+    np.testing.assert_array_equal(out.origin, b.origin)
+
+
+def test_no_contact_removes_the_poses_the_swept_path_would_have_hit():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.3, 0.2, 0.1), LOW_UNCERTAINTY)
+    table = make_table(g)
+    # the path would have hit the object wherever it is more than 1 cm along +x
+    hit = g.centres()[..., 0] > 0.01
+    table.depth_profile[hit, -1] = 0.02
+    out = update(b, INFO, observation(T_planar(*b.map_pose())), table, None)
+    assert out.p[hit].sum() < 1e-3 < b.p[hit].sum()
+    assert out.p.sum() == pytest.approx(1.0) and out.p.min() >= 0
+
+
+def test_contact_moves_mass_toward_the_true_pose(box_sdf):
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    origin = np.array([0.5, 0.1, 0.3])
+    b = initial_belief(g, origin, LOW_UNCERTAINTY)
+    true_offset = np.array([0.012, -0.006, math.radians(3)])
+    T_est = T_planar(*origin)
+    T_true = T_est @ T_planar(*true_offset)
+    obs = observation(T_est, face_readings(T_true), arm_contact=True, stop_u=1.5)
+    out = update(b, INFO, obs, make_table(g), box_sdf)
+    assert out.p.sum() == pytest.approx(1.0) and out.p.min() >= 0
+    true_cell = tuple(g.nearest_index(true_offset)[0])
+    assert out.p[true_cell] > 5 * b.p[true_cell]
+    # the prior N(0, 1 cm) shrinks the estimate toward 0 by ~1/5 (two readings of σ 5 mm
+    # in x, one in y): about 2 mm off, plus rounding to the 2 mm grid
+    before = np.linalg.norm((b.map_offset() - true_offset)[:2])
+    after = np.linalg.norm((out.map_offset() - true_offset)[:2])
+    assert after < 0.0035 and before > 0.013
+    assert np.all(out.variances()[:2] < 0.25 * b.variances()[:2])
+
+
+def test_pruned_likelihood_matches_the_full_one(box_sdf):
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), (0.003, 0.003, 0.02))  # a concentrated prior
+    T_true = T_planar(0.004, 0.0, 0.0)
+    obs = observation(np.eye(4), face_readings(T_true), arm_contact=True, stop_u=1.5)
+    pruned = log_likelihood(b, INFO, obs, make_table(g), box_sdf, ObservationParams())
+    full = log_likelihood(
+        b, INFO, obs, make_table(g), box_sdf, ObservationParams(prune_nats=np.inf)
+    )
+    assert np.isinf(pruned).any()  # pruning happened
+    post = [b.p * np.exp(x - np.max(x)) for x in (pruned, full)]
+    post = [q / q.sum() for q in post]
+    np.testing.assert_allclose(post[0], post[1], atol=1e-9)
+
+
+def test_symmetric_object_gives_a_symmetric_belief(box_sdf):
+    # a C2 box on a full-turn grid: θ and θ + π must end up equally likely
+    g = GridSpec((15, 15, 24), (0.002, 0.002, 2 * math.pi / 24), 2 * math.pi)
+    b0 = initial_belief(g, (0.0, 0.0, 0.0), (0.01, 0.01, 100.0))
+    T_true = T_planar(0.004, -0.002, 0.1)
+    obs = observation(np.eye(4), face_readings(T_true), arm_contact=True, stop_u=1.5)
+    out = update(b0, INFO, obs, make_table(g), box_sdf)
+    m = out.p.sum(axis=(0, 1))
+    assert m.max() > 3 * m.min()  # informative about θ…
+    np.testing.assert_allclose(m[:12], m[12:], atol=0.03 * m.max())  # …but not about π
+    np.testing.assert_allclose(out.p[..., :12], out.p[..., 12:], atol=0.05 * out.p.max())
+
+
+def test_fingers_that_closed_freely_rule_out_poses_they_would_have_hit(box_sdf):
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    table = make_table(g)
+    hit = g.centres()[..., 1] < 0.0
+    table.finger_depth[hit, 2] = 0.03  # finger 2 would hit the object for y < 0
+    params = BeliefParams(ObservationParams(sensor_finger={"f1_tip": 0, "f3_tip": 2}))
+    free = update(b, INFO, observation(np.eye(4)), table, None, params)
+    assert free.p[hit].sum() < 1e-3
+    # with a reading from finger 2 the finger did not close freely: no such evidence
+    touched = observation(
+        np.eye(4), [reading(np.eye(4), (0.05, 0, 0.02), (1, 0, 0), sensor="f3_tip")]
+    )
+    lik = log_likelihood(b, INFO, touched, table, box_sdf, params.observation)
+    ref = log_likelihood(b, INFO, touched, make_table(g), box_sdf, params.observation)
+    np.testing.assert_array_equal(lik, ref)
+
+
+# ------------------------------------------------------------------------------------
+# sdf sampling
+
+
+def test_sdf_sampler_agrees_with_the_field_and_gives_face_normals(box_sdf):
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-0.06, 0.06, (500, 3)) + (0, 0, 0.02)
+    value, normal = sdf_sampler(box_sdf)(pts)
+    np.testing.assert_allclose(value, box_sdf(pts), atol=1e-6)
+    # planes: nearest samples of a 1 mm resampling, so within ~1 mm of the field
+    plane = sdf_sampler(box_sdf).plane(0.021)
+    x, y = rng.uniform(-0.07, 0.07, (2, 300))
+    v, nx, ny, nz = plane.lookup(x, y)
+    q = np.stack([x, y, np.full_like(x, 0.021)], axis=1)
+    np.testing.assert_allclose(v, box_sdf(q), atol=0.0012)
+    # outside the +x and +y faces the normal is the face's
+    v, nx, ny, nz = plane.lookup(np.array([0.06, 0.0]), np.array([0.0, 0.04]))
+    np.testing.assert_allclose(v, [0.01, 0.01], atol=0.001)
+    np.testing.assert_allclose(np.stack([nx, ny, nz], 1), [[1, 0, 0], [0, 1, 0]], atol=0.05)
+    # the 3-D normals: unit, and along +x beyond the +x face
+    np.testing.assert_allclose(np.linalg.norm(normal, axis=1), 1.0, atol=1e-9)
+    beyond = (pts[:, 0] > 0.055) & (np.abs(pts[:, 1]) < 0.02) & (np.abs(pts[:, 2] - 0.02) < 0.01)
+    assert beyond.any()
+    np.testing.assert_allclose(normal[beyond], np.tile([1.0, 0, 0], (beyond.sum(), 1)), atol=0.05)
+
+
+# ------------------------------------------------------------------------------------
+# transition
+
+
+def concentrated(g: GridSpec, origin, cell=None) -> Belief:
+    p = np.zeros(g.shape)
+    p[cell or tuple(n // 2 for n in g.n)] = 1.0
+    return Belief(g, np.asarray(origin, float), p)
+
+
+def mean_offset(b: Belief) -> np.ndarray:
+    return np.einsum("ijk,ijka->a", b.p, b.grid.centres())
+
+
+def test_no_contact_transition_is_the_identity():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0, 0, 0), LOW_UNCERTAINTY)
+    assert transition(b, INFO, observation(np.eye(4))) is b
+
+
+def test_bump_moves_mass_along_the_net_force_and_turns_with_the_torque():
+    g = GridSpec((41, 41, 25), (0.002, 0.002, 0.01), 2 * math.pi)
+    theta0 = 0.3
+    b = concentrated(g, (0.2, 0.1, theta0))
+    T_obj = T_planar(*b.origin)
+    params = TransitionParams(
+        p_bump=1.0, sigma_bump=1e-6, shift_per_force=0.01, turn_per_torque=1.0
+    )
+    # two pushes on the +x face through the centre line: force -2 x̂ (object frame), no torque
+    push_x = [reading(T_obj, (0.05, 0.0, 0.02), (1, 0, 0)) for _ in range(2)]
+    out = transition(b, INFO, observation(T_obj, push_x, arm_contact=True), params)
+    np.testing.assert_allclose(mean_offset(out), (-0.02, 0.0, 0.0), atol=1e-9)
+    assert out.p.sum() == pytest.approx(1.0)
+    # a push on the +x face 2 cm off the centre line in +y turns the object counterclockwise
+    off = [reading(T_obj, (0.05, 0.02, 0.02), (1, 0, 0))]
+    out = transition(b, INFO, observation(T_obj, off, arm_contact=True), params)
+    np.testing.assert_allclose(mean_offset(out), (-0.01, 0.0, 0.02), atol=1e-9)
+
+
+def test_bump_on_the_grid_matches_the_pose_map():
+    g = GridSpec((21, 21, 12), (0.003, 0.003, 2 * math.pi / 12), 2 * math.pi)
+    rng = np.random.default_rng(3)
+    b = Belief(g, np.array([0.1, -0.2, 0.7]), rng.random(g.shape))
+    T_obj = T_planar(*b.origin)
+    obs = observation(
+        T_obj,
+        [
+            reading(T_obj, (0.05, 0.01, 0.02), (1, 0.3, 0)),
+            reading(T_obj, (-0.02, -0.03, 0.02), (0, -1, 0)),
+        ],
+        True,
+    )
+    params = TransitionParams(shift_per_force=0.004, turn_per_torque=5.0)
+    fast = bump_grid(b.p, g, b.origin, obs, params)
+    ref = push(b.p, g, b.origin, lambda s: bump(s, obs, params))
+    # both split mass linearly, the same map: equal up to the order of the splits
+    assert abs(fast.sum() - ref.sum()) < 1e-9 * b.p.sum()
+    np.testing.assert_allclose(mean_of(fast, g), mean_of(ref, g), atol=1e-3)
+
+
+def mean_of(p: np.ndarray, g: GridSpec) -> np.ndarray:
+    return np.einsum("ijk,ijka->a", p, g.centres()[..., :2]) / p.sum()
+
+
+def test_contact_transition_is_a_mixture_of_staying_and_being_bumped():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = concentrated(g, (0, 0, 0))
+    T_obj = np.eye(4)
+    obs = observation(T_obj, [reading(T_obj, (0.05, 0.0, 0.02), (1, 0, 0))], True)
+    from manipcli.tactile.transition import blur
+
+    kept = blur(b.p, g, TransitionParams().pose_sigma(0.002))
+    assert kept.sum() == pytest.approx(1.0, abs=1e-6)  # nothing reaches the grid's edge
+    assert 0.0 < kept[15, 15, 12] < 1.0
+    params = TransitionParams(p_bump=0.3, sigma_bump=1e-6, shift_per_force=0.02)
+    out = transition(b, INFO, obs, params)
+    assert out.p.sum() == pytest.approx(1.0) and out.p.min() >= 0
+    assert out.p[11:20].sum() == pytest.approx(0.7, abs=1e-4)  # stayed (x cells 15 ± 4)
+    assert out.p[5].sum() == pytest.approx(0.3, abs=1e-4)  # bumped 2 cm = 10 cells along -x
+
+
+def test_blur_wraps_theta_on_a_full_period():
+    g = GridSpec((5, 5, 12), (0.01, 0.01, math.pi / 12), math.pi)
+    b = concentrated(g, (0, 0, 0), (2, 2, 11))
+    from manipcli.tactile.transition import blur
+
+    out = blur(b.p, g, (1e-4, 1e-4, math.pi / 12))
+    assert out[2, 2, 0] == pytest.approx(out[2, 2, 10]) and out[2, 2, 0] > 0.1
+    assert out.sum() == pytest.approx(1.0)
+
+
+def test_reorientation_puts_mass_at_the_rotated_pose():
+    g = GridSpec((11, 11, 24), (0.002, 0.002, 2 * math.pi / 24), 2 * math.pi)
+    b = concentrated(g, (0.3, 0.1, 0.2))
+    alpha = math.pi / 2  # 6 θ cells
+    turn = SimpleNamespace(name="reorient+1.57", kind="reorient", rotate=alpha)
+    params = TransitionParams(
+        reorient_weights=(0.2, 0.6, 0.2), recentre=False, sigma_reorient=(1e-5, 1e-5, 1e-5)
+    )
+    out = transition(b, turn, observation(np.eye(4)), params)
+    m = out.p.sum(axis=(0, 1))
+    assert m[12 + 6] == pytest.approx(0.6) and m[12] == pytest.approx(0.2)
+    assert m[12 + 3] == pytest.approx(0.2)  # in between: half the angle
+    # recentred: the exact outcome is the new origin's centre cell
+    out = transition(
+        b, turn, observation(np.eye(4)), TransitionParams(sigma_reorient=(1e-5, 1e-5, 1e-5))
+    )
+    assert out.origin[2] == pytest.approx(0.2 + alpha)
+    assert out.map_index() == (5, 5, 12)
+    np.testing.assert_allclose(out.map_pose(), b.map_pose() + (0, 0, alpha), atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------
+# risk
+
+
+def brute_force_risk(b: Belief, region: GoalRegion) -> float:
+    m = b.map_pose()
+    e = relative(m, b.cell_poses())
+    inside = region.contains(e[..., 0], e[..., 1], e[..., 2])
+    return float(b.p[~inside].sum())
+
+
+@pytest.mark.parametrize("period", [2 * math.pi, math.pi, 0.0])
+def test_risk_matches_a_brute_force_sum(period):
+    n_t = 1 if period == 0 else 25
+    step_t = 0.0 if period == 0 else period / 25
+    g = GridSpec((31, 31, n_t), (0.003, 0.003, step_t), period)
+    rng = np.random.default_rng(5)
+    p = rng.random(g.shape) ** 8
+    b = Belief(g, np.array([0.1, 0.2, 0.9]), p / p.sum())
+    region = GoalRegion(0.0316, 0.0214, 0.61, period)  # no cell exactly on the boundary
+    r = risk(b, region)
+    assert 0.05 < r < 0.99
+    assert r == pytest.approx(brute_force_risk(b, region), abs=1e-12)
+
+
+def test_risk_is_zero_inside_the_goal_region_and_near_one_outside():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    region = GoalRegion(0.01, 0.01, math.radians(10), 2 * math.pi)
+    tight = initial_belief(g, (0, 0, 0), (0.001, 0.001, 0.005))
+    assert risk(tight, region) == pytest.approx(0.0, abs=1e-9)
+    wide = GridSpec((31, 31, 25), (0.01, 0.01, 0.1), 2 * math.pi)
+    flat = Belief(wide, np.zeros(3), np.full(wide.shape, 1.0 / wide.size))
+    assert risk(flat, GoalRegion(0.004, 0.004, 0.04, 2 * math.pi)) > 0.99
+
+
+def test_update_on_a_round_object_ignores_theta_and_localises_the_position():
+    mesh = trimesh.creation.cylinder(radius=0.03, height=0.08, sections=64)
+    mesh.apply_translation((0.0, 0.0, 0.04))
+    sdf = compute_sdf(mesh, resolution=0.004, padding=0.03)
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY, symmetry_order=0)
+    b = initial_belief(g, (0.2, 0.0, 0.0), LOW_UNCERTAINTY)
+    T_est = T_planar(0.2, 0.0, 0.0)
+    T_true = T_est @ T_planar(0.01, 0.0, 0.0)
+    rs = [
+        reading(
+            T_true, (0.03 * math.cos(a), 0.03 * math.sin(a), 0.04), (math.cos(a), math.sin(a), 0)
+        )
+        for a in (0.0, 2.0, -2.0)
+    ]
+    out = update(b, INFO, observation(T_est, rs, arm_contact=True, stop_u=1.5), make_table(g), sdf)
+    assert out.p.shape == (31, 31, 1) and out.p.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(out.map_offset()[:2], (0.01, 0.0), atol=0.0025)
+
+
+def test_update_on_a_wrapping_high_uncertainty_grid(box_sdf):
+    from manipcli.tactile.belief import HIGH_UNCERTAINTY
+
+    g = GridSpec.from_uncertainty(HIGH_UNCERTAINTY, symmetry_order=2)
+    assert g.theta_wraps
+    b = initial_belief(g, (0.0, 0.0, 0.0), HIGH_UNCERTAINTY)
+    T_true = T_planar(0.03, -0.02, 0.4)
+    obs = observation(np.eye(4), face_readings(T_true), arm_contact=True, stop_u=1.5)
+    out = update(b, INFO, obs, make_table(g), box_sdf)
+    assert out.p.min() >= 0 and out.p.sum() == pytest.approx(1.0)
+    assert out.entropy() < b.entropy() - 1.0
+    e = relative(out.map_pose(), planar_from_T(T_true))
+    assert np.hypot(e[0], e[1]) < 0.015
