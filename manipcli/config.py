@@ -20,6 +20,7 @@ when the plugin is used (and by ``manip config show``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import tomllib
 from pathlib import Path
@@ -132,6 +133,50 @@ class RecordGraspConfig(Section):
     goal_tolerance: GoalToleranceConfig = GoalToleranceConfig()
 
 
+class WRTConfig(Section):
+    """How world-relative trajectories are generated (tactile system)."""
+
+    home_xyz: list[float] = Field(
+        [0.0, -0.35, 0.45], description="Home position of the hand frame in the world (m)."
+    )
+    costs: dict[str, float] = Field(
+        {"goal": 1.0, "info": 1.0, "sweep": 1.5, "reorient": 3.0},
+        description="Per-action cost of each WRT kind (RRG-Info).",
+    )
+    approach_distance: float = Field(
+        0.10, gt=0, description="Straight approach before an information grasp (m)."
+    )
+    info_count: int = Field(4, ge=0, description="Information WRTs to keep per object.")
+    parallel_tolerance_deg: float = Field(
+        15.0, gt=0, lt=90, description="Faces within this angle of antiparallel are a pair."
+    )
+    finger_clearance: float = Field(
+        0.01, ge=0, description="Spare opening each side of a face pair (m)."
+    )
+    sweep_height: float = Field(
+        0.02, gt=0, description="Height of the fingertips above the table in the sweep (m)."
+    )
+    sweep_half_length: float = Field(
+        0.25, gt=0, description="The sweep runs from -L to +L across the estimated pose (m)."
+    )
+    reorient_angle: float = Field(math.pi / 2, description="Yaw (rad) of the reorientation WRT.")
+    lift: float = Field(0.10, gt=0, description="Lift after the goal grasp (success test, m).")
+
+
+class TactileConfig(Section):
+    tables_dir: Path = Field(
+        Path("wrt"), description="Where precompute-wrt writes <object>/<hand>/wrts.toml and tables."
+    )
+    grid: str = Field(
+        "31x31x25", description="Cells of the offset grid and the belief grid, NXxNYxNT."
+    )
+    extent: list[float] = Field(
+        [0.15, 0.15, math.pi / 2],
+        description="Half-ranges x, y, θ (m, m, rad) of the offset grid (±3σ of high uncertainty).",
+    )
+    wrt: WRTConfig = WRTConfig()
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -144,6 +189,7 @@ class ManipConfig(Section):
     sim: SimConfig = SimConfig()
     model_object: ModelObjectConfig = ModelObjectConfig()
     record_grasp: RecordGraspConfig = RecordGraspConfig()
+    tactile: TactileConfig = TactileConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

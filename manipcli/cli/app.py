@@ -21,6 +21,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.record_grasp",
         "Add, sample, verify and list an object's grasps.",
     ),
+    "precompute-wrt": (
+        "manipcli.cli.precompute_wrt",
+        "Generate an object's WRTs and precompute their observation tables.",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",
