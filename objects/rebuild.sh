@@ -4,9 +4,11 @@
 #   bash objects/rebuild.sh            # every object
 #   bash objects/rebuild.sh drill can  # some
 # Models are written in place (objects/<name>/, source.toml is kept); grasps are
-# sampled and verified in pybullet into grasps/<name>.toml (seeded: reproducible).
+# sampled and verified in pybullet into grasps/<name>.toml (seeded: reproducible): for
+# the parallel-jaw hand, and for the tactile paper's objects also the Barrett hand.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+TACTILE="box can cup teacup drill pitcher cooler bottle bowl mug"
 names=("$@")
 if [ ${#names[@]} -eq 0 ]; then
   for spec in objects/*/source.toml; do names+=("$(basename "$(dirname "$spec")")"); done
@@ -16,5 +18,9 @@ for name in "${names[@]}"; do
   manip model-object "$name" --composite "objects/$name/source.toml" --out objects --runs-dir "$runs" -q
   rm -f "grasps/$name.toml"
   manip record-grasp "$name" --hand parallel-jaw --sample 24 --verify --seed 1 --runs-dir "$runs" -q
+  # the tactile paper's objects also get Barrett hand grasps: their goal grasps
+  case " $TACTILE " in *" $name "*)
+    manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 --runs-dir "$runs" -q ;;
+  esac
 done
 rm -rf "$runs"

@@ -36,18 +36,29 @@ def test_model_is_fresh(resolved, name):
 
 
 # objects/README.md says why no parallel-jaw grasp holds these two
-WITHOUT_GRASPS = {"bowl", "marker"}
+WITHOUT_PARALLEL_JAW = {"bowl", "marker"}
 
 
-def test_only_the_documented_objects_lack_grasps(resolved):
-    assert {n for n in SPECS if find_grasps(n, resolved) is None} == WITHOUT_GRASPS
+def _hands(resolved, name):
+    path = find_grasps(name, resolved)
+    return set() if path is None else {g.hand for g in load_database(path).grasps}
 
 
-@pytest.mark.parametrize("name", sorted(set(SPECS) - WITHOUT_GRASPS))
+def test_only_the_documented_objects_lack_parallel_jaw_grasps(resolved):
+    lacking = {n for n in SPECS if "parallel-jaw" not in _hands(resolved, n)}
+    assert lacking == WITHOUT_PARALLEL_JAW
+
+
+@pytest.mark.parametrize("name", SPECS)
 def test_grasps_were_recorded_for_this_model(resolved, name):
-    db = load_database(find_grasps(name, resolved))
+    path = find_grasps(name, resolved)
+    if path is None:
+        assert name in WITHOUT_PARALLEL_JAW
+        return
+    db = load_database(path)
     assert not db.is_stale(find_object(name, resolved).input_hash)
-    assert db.grasps and all(g.verified and g.hand == "parallel-jaw" for g in db.grasps)
+    assert db.grasps and all(g.verified for g in db.grasps)
+    assert {g.hand for g in db.grasps} <= {"parallel-jaw", "barrett"}
 
 
 def test_builtin_object_source_conforms():
