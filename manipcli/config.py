@@ -151,7 +151,7 @@ class WRTConfig(Section):
         15.0, gt=0, lt=90, description="Faces within this angle of antiparallel are a pair."
     )
     finger_clearance: float = Field(
-        0.01, ge=0, description="Spare opening each side of a face pair (m)."
+        0.005, ge=0, description="Spare opening each side of a face pair (m)."
     )
     sweep_height: float = Field(
         0.02, gt=0, description="Height of the fingertips above the table in the sweep (m)."

@@ -187,11 +187,13 @@ def read_sensors(
     return tuple(out)
 
 
-def _finger_touched(world: World, hand: Any, state: HandState, finger: int, guard: str) -> bool:
+def _finger_touched(
+    world: World, hand: Any, state: HandState, finger: int, guard: str, only_body: int | None = None
+) -> bool:
     links = set(hand.finger_links[finger])
     if guard == "any":
-        return bool(links & touched_links(world, hand, state))
-    felt = touched_sensors(world, hand, state)
+        return bool(links & touched_links(world, hand, state, only_body=only_body))
+    felt = touched_sensors(world, hand, state, only_body=only_body)
     return any(spec.link in links and spec.name in felt for spec in hand.sensors)
 
 
@@ -213,8 +215,12 @@ def close_fingers_guarded(
     stall: float = 0.35,
     max_seconds: float = 6.0,
     guard: str = "any",
+    only_body: int | None = None,
 ) -> list[str]:
     """Close the fingers one by one, each until its first contact or fully closed.
+
+    ``only_body``: only contacts with that body stop a finger (a robot that knows where
+    the table is ignores the table); default: any contact.
 
     Each finger's proximal set-point advances at ``config.guarded_speed`` (the distal
     follows at ``hand.coupling``); when the finger touches something (``guard`` "any":
@@ -240,7 +246,7 @@ def close_fingers_guarded(
             hand.drive(world, state, q_cmd, indices=(ip, idist), max_velocity=2 * rate)
             world.step()
             q = hand.encoders(world, state)
-            if _finger_touched(world, hand, state, finger, guard):
+            if _finger_touched(world, hand, state, finger, guard, only_body):
                 reason = "contact"
                 break
             if s - q[ip] > stall:
@@ -417,7 +423,7 @@ def execute_wrt(
     _wait(world, 0.05)
     T_world_hand = hand.pose(world, state)
     if wrt.close:
-        close_fingers_guarded(world, hand, state, guard=guard)
+        close_fingers_guarded(world, hand, state, guard=guard, only_body=only)
     contacts = read_sensors(world, hand, state, obj_body, rng, noise=noise, only_object=only_object)
     joints = hand.encoders(world, state)
     if wrt.close and float(wrt.rotate) != 0.0:
