@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import pkgutil
 import statistics
 import sys
 
-from benchmarks import (
-    FIGURES,
-    spine,  # noqa: F401  (registers its figures)
-)
+import benchmarks
+from benchmarks import FIGURES
+
+# Every module of the package registers its figures when it is imported.
+for _info in pkgutil.iter_modules(benchmarks.__path__):
+    if not _info.name.startswith("_"):
+        importlib.import_module(f"benchmarks.{_info.name}")
 
 
 def main(argv: list[str] | None = None) -> int:
