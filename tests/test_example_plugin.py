@@ -24,7 +24,6 @@ def installed(tmp_path_factory):
             "install",
             "--quiet",
             "--no-deps",
-           
             "--target",
             str(target),
             str(EXAMPLE),

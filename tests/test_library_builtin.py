@@ -63,7 +63,6 @@ def test_grasps_were_recorded_for_this_model(resolved, name):
 
 def test_builtin_object_source_conforms():
     from manip_plugins.objects.library import LibraryObjectSource
-
     from manipcli.testing import check_object_source
 
     check_object_source(LibraryObjectSource)

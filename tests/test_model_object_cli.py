@@ -5,17 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from cli_helpers import assert_bad_input
 
 from manipcli.runs.reader import read_run
-
-
-def _one_line_exit_2(r, *words):
-    assert r.returncode == 2, r
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1, r.stderr
-    assert "Traceback" not in r.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
 
 
 def test_mesh_in_metres_gives_a_complete_model(manip, tmp_path):
@@ -39,7 +31,7 @@ def test_mesh_in_metres_gives_a_complete_model(manip, tmp_path):
 def test_millimetre_mesh_needs_scale(manip, tmp_path):
     trimesh.creation.box([100.0, 50.0, 200.0]).export(tmp_path / "brick.stl")
     r = manip("model-object", "brick", "--mesh", "brick.stl")
-    _one_line_exit_2(r, "millimetres", "--scale")
+    assert_bad_input(r, "millimetres", "--scale")
     assert not (tmp_path / "objects" / "brick").exists()
     r = manip("model-object", "brick", "--mesh", "brick.stl", "--scale", "0.001", "--json")
     assert r.returncode == 0, r
@@ -80,7 +72,7 @@ def test_glb_scene_is_accepted(manip, tmp_path):
 def test_garbage_mesh_files_fail_cleanly(manip, tmp_path, content, words):
     (tmp_path / "cube.obj").write_bytes(content)
     r = manip("model-object", "cube", "--mesh", "cube.obj")
-    _one_line_exit_2(r, *words)
+    assert_bad_input(r, *words)
     assert not (tmp_path / "objects").exists() or not any((tmp_path / "objects").iterdir())
 
 
@@ -89,7 +81,7 @@ def test_wide_open_mesh_is_refused_with_the_reason(manip, tmp_path):
     half = trimesh.Trimesh(mesh.vertices, mesh.faces[:6], process=False)  # half the faces
     half.export(tmp_path / "shell.stl")
     r = manip("model-object", "shell", "--mesh", "shell.stl")
-    _one_line_exit_2(r, "watertight")
+    assert_bad_input(r, "watertight")
     assert not (tmp_path / "objects" / "shell").exists()
 
 
@@ -98,17 +90,17 @@ def test_wide_open_mesh_is_refused_with_the_reason(manip, tmp_path):
 )
 def test_bad_primitives_fail_cleanly(manip, tmp_path, spec):
     r = manip("model-object", "thing", "--primitive", spec)
-    _one_line_exit_2(r)
+    assert_bad_input(r)
     assert not (tmp_path / "objects" / "thing").exists()
 
 
 def test_contradictory_sources_and_bad_names(manip, tmp_path):
     trimesh.creation.box([0.1, 0.1, 0.1]).export(tmp_path / "b.stl")
-    _one_line_exit_2(manip("model-object", "b", "--mesh", "b.stl", "--primitive", "sphere 0.1"))
-    _one_line_exit_2(manip("model-object", "b"))
-    _one_line_exit_2(manip("model-object", "Bad Name", "--primitive", "sphere 0.1"))
-    _one_line_exit_2(manip("model-object", "b", "--mesh", "missing.stl"), "missing.stl")
-    _one_line_exit_2(
+    assert_bad_input(manip("model-object", "b", "--mesh", "b.stl", "--primitive", "sphere 0.1"))
+    assert_bad_input(manip("model-object", "b"))
+    assert_bad_input(manip("model-object", "Bad Name", "--primitive", "sphere 0.1"))
+    assert_bad_input(manip("model-object", "b", "--mesh", "missing.stl"), "missing.stl")
+    assert_bad_input(
         manip("model-object", "b", "--primitive", "sphere 0.1", "--color", "red"), "--color"
     )
 
@@ -119,11 +111,11 @@ def test_composite_with_unknown_key_names_part_and_key(manip, tmp_path):
         '[[part]]\nshape = "sphere"\nradus = 0.05\n'
     )
     r = manip("model-object", "c", "--composite", "c.toml")
-    _one_line_exit_2(r, "radus")
+    assert_bad_input(r, "radus")
 
 
 def test_corrupt_model_toml_is_bad_input_for_later_commands(manip, tmp_path):
     assert manip("model-object", "peg", "--primitive", "cylinder 0.01 0.08").returncode == 0
     (tmp_path / "objects" / "peg" / "model.toml").write_text("schema_version = [")
     r = manip("record-grasp", "peg", "--list")
-    _one_line_exit_2(r, "model.toml", "model-object")
+    assert_bad_input(r, "model.toml", "model-object")

@@ -4,17 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from cli_helpers import assert_bad_input
 
 from manipcli.tactile.table import ObservationTable
 from manipcli.tactile.wrt import load_wrts
-
-
-def _one_line_exit_2(r, *words):
-    assert r.returncode == 2, r
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
 
 
 def test_tables_for_a_mesh_object_not_in_the_repository(manip, tmp_path):
@@ -36,7 +29,9 @@ def test_tables_for_a_mesh_object_not_in_the_repository(manip, tmp_path):
     # the block is C4: the θ axis covers at most a quarter turn
     assert out["theta_period"] == np.pi / 2
     # a second run keeps the current tables; --force recomputes them
-    again = manip("precompute-wrt", "block", "--hand", "barrett", "--grid", "7x7x5", "--json").json()
+    again = manip(
+        "precompute-wrt", "block", "--hand", "barrett", "--grid", "7x7x5", "--json"
+    ).json()
     assert not any(t["recomputed"] for t in again["tables"])
     forced = manip("precompute-wrt", "block", "--grid", "7x7x5", "--force", "--json").json()
     assert all(t["recomputed"] for t in forced["tables"])
@@ -44,8 +39,10 @@ def test_tables_for_a_mesh_object_not_in_the_repository(manip, tmp_path):
 
 def test_bad_input(manip, tmp_path):
     assert manip("model-object", "peg", "--primitive", "box 0.05 0.05 0.1").returncode == 0
-    _one_line_exit_2(manip("precompute-wrt", "peg", "--hand", "barrett"), "record-grasp peg --hand barrett")
-    _one_line_exit_2(manip("precompute-wrt", "peg", "--hand", "parallel-jaw"), "geometry")
-    _one_line_exit_2(manip("precompute-wrt", "peg", "--grid", "31x31"), "--grid")
-    _one_line_exit_2(manip("precompute-wrt", "peg", "--extent", "0.1,-1,0.2"), "--extent")
+    assert_bad_input(
+        manip("precompute-wrt", "peg", "--hand", "barrett"), "record-grasp peg --hand barrett"
+    )
+    assert_bad_input(manip("precompute-wrt", "peg", "--hand", "parallel-jaw"), "geometry")
+    assert_bad_input(manip("precompute-wrt", "peg", "--grid", "31x31"), "--grid")
+    assert_bad_input(manip("precompute-wrt", "peg", "--extent", "0.1,-1,0.2"), "--extent")
     assert not (tmp_path / "wrt").exists()

@@ -10,18 +10,11 @@ import time
 
 import jsonschema
 import pytest
+from cli_helpers import assert_bad_input
 from mcap.reader import make_reader
 
 from manipcli.runs import schemas
 from manipcli.runs.reader import read_run
-
-
-def _one_line_exit_2(r, *words):
-    assert r.returncode == 2, r
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    for w in words:
-        assert w in lines[0], lines[0]
 
 
 def validate_run_file(path):
@@ -126,17 +119,17 @@ def test_every_run_file_opens_and_validates(manip, tmp_path, peg):
 
 
 def test_bad_input(manip, tmp_path, peg):
-    _one_line_exit_2(manip("record-grasp", "pegg", "--list"), "peg")
-    _one_line_exit_2(
+    assert_bad_input(manip("record-grasp", "pegg", "--list"), "peg")
+    assert_bad_input(
         manip("record-grasp", peg, "--hand", "paralel-jaw", "--sample", "2"), "parallel-jaw"
     )
-    _one_line_exit_2(manip("record-grasp", peg, "--sample", "2"), "--hand")
-    _one_line_exit_2(manip("record-grasp", peg, "--hand", "parallel-jaw"), "--sample")
-    _one_line_exit_2(
+    assert_bad_input(manip("record-grasp", peg, "--sample", "2"), "--hand")
+    assert_bad_input(manip("record-grasp", peg, "--hand", "parallel-jaw"), "--sample")
+    assert_bad_input(
         manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", "1 2 nan 0 0 0")
     )
-    _one_line_exit_2(manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", "1 2 3"))
-    _one_line_exit_2(
+    assert_bad_input(manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", "1 2 3"))
+    assert_bad_input(
         manip(
             "record-grasp",
             peg,

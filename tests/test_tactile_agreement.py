@@ -49,8 +49,18 @@ def test_simulated_observations_match_the_table_across_offsets(setup):
             world.add_plane()
             body = world.load_object(model, T_planar(*offset))  # the truth, used only to place it
             state = hand.spawn(world, wrt.T_world_home)
-            obs = execute_wrt(world, hand, state, wrt, np.eye(4), body,
-                              np.random.default_rng(0), noise=False, only_object=True, guard="sensors")
+            obs = execute_wrt(
+                world,
+                hand,
+                state,
+                wrt,
+                np.eye(4),
+                body,
+                np.random.default_rng(0),
+                noise=False,
+                only_object=True,
+                guard="sensors",
+            )
         nominal_u = float(min(table.first_contact_u[i, j, k], wrt.k))
         contact += obs.arm_contact == (nominal_u < wrt.k - 1e-6)
         stop += abs(obs.stop_u - nominal_u) < 0.1
@@ -71,7 +81,17 @@ def test_at_zero_offset_the_goal_grasp_closes_all_fingers_in_both(setup):
         world.add_plane()
         body = world.load_object(model, np.eye(4))
         state = hand.spawn(world, wrt.T_world_home)
-        obs = execute_wrt(world, hand, state, wrt, np.eye(4), body, np.random.default_rng(0),
-                          noise=False, only_object=True, guard="sensors")
+        obs = execute_wrt(
+            world,
+            hand,
+            state,
+            wrt,
+            np.eye(4),
+            body,
+            np.random.default_rng(0),
+            noise=False,
+            only_object=True,
+            guard="sensors",
+        )
     assert not obs.arm_contact
     assert _tips(c.sensor for c in obs.contacts) == nominal and len(nominal) >= 2

@@ -45,22 +45,6 @@ def parse_extent(text: str) -> tuple[float, float, float]:
     return v  # type: ignore[return-value]
 
 
-def offset_grid(n: tuple[int, int, int], extent: tuple[float, float, float], symmetry_order: int):
-    """The centred offset grid spanning ±extent, θ clipped to the symmetry period."""
-    from manipcli.tactile.grid import GridSpec, period_of
-
-    period = period_of(symmetry_order)
-    sx, sy = (2.0 * extent[a] / max(n[a] - 1, 1) for a in (0, 1))
-    nt = n[2]
-    if period == 0:
-        nt, st = 1, 0.0
-    elif nt == 1:
-        st = period
-    else:
-        st = min(2.0 * extent[2] / (nt - 1), period / nt)
-    return GridSpec((n[0], n[1], nt), (sx, sy, st), period)
-
-
 @command(
     app,
     "precompute-wrt",
@@ -102,7 +86,9 @@ def precompute_wrt(
     if db_path:
         inv.input(db_path, "grasp database")
     wrts = generate_wrts(model, hand_obj, database, cfg.wrt)
-    spec = offset_grid(n, half, model.symmetry_order)
+    from manipcli.tactile.grid import GridSpec
+
+    spec = GridSpec.from_extent(half, n, model.symmetry_order)
 
     out_dir = Path(cfg.tables_dir) / obj / hand
     wrt_file = save_wrts(

@@ -93,27 +93,37 @@ class GridSpec:
         object.__setattr__(self, "step", step)
 
     @classmethod
+    def from_extent(
+        cls,
+        extent: tuple[float, float, float],
+        n: tuple[int, int, int] = DEFAULT_CELLS,
+        symmetry_order: int = 1,
+    ) -> GridSpec:
+        """The grid spanning ±extent per axis (m, m, rad): step = 2·extent / (n - 1).
+
+        θ is clipped to the period: when ±extent_θ would exceed it, the θ cells tile the
+        whole period (step P / nθ) and the axis wraps. C∞ (order 0): one θ cell.
+        """
+        period = period_of(symmetry_order)
+        nx, ny, nt = (int(v) for v in n)
+        sx, sy = (2.0 * extent[a] / max(n[a] - 1, 1) for a in (0, 1))
+        if period == 0:
+            nt, st = 1, 0.0
+        elif nt == 1:
+            st = period
+        else:
+            st = min(2.0 * extent[2] / (nt - 1), period / nt)
+        return cls((nx, ny, nt), (sx, sy, st), period)
+
+    @classmethod
     def from_uncertainty(
         cls,
         sigma: tuple[float, float, float] = LOW_UNCERTAINTY,
         n: tuple[int, int, int] = DEFAULT_CELLS,
         symmetry_order: int = 1,
     ) -> GridSpec:
-        """The grid spanning ±3σ per axis: step = 6σ / (n - 1).
-
-        θ is clipped to the period: when ±3σθ would exceed it, the θ cells tile the whole
-        period (step P / nθ) and the axis wraps. C∞ (order 0): one θ cell.
-        """
-        period = period_of(symmetry_order)
-        nx, ny, nt = (int(v) for v in n)
-        sx, sy = (6.0 * sigma[a] / max(n[a] - 1, 1) for a in (0, 1))
-        if period == 0:
-            nt, st = 1, 0.0
-        elif nt == 1:
-            st = period
-        else:
-            st = min(6.0 * sigma[2] / (nt - 1), period / nt)
-        return cls((nx, ny, nt), (sx, sy, st), period)
+        """The grid spanning ±3σ per axis (``from_extent`` with extent 3σ)."""
+        return cls.from_extent(tuple(3.0 * s for s in sigma), n, symmetry_order)
 
     @property
     def shape(self) -> tuple[int, int, int]:

@@ -14,17 +14,15 @@ table whose object, hand, WRT, grid or parameters changed is recognised as stale
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from manipcli import atomic
 from manipcli.errors import BadInput
 from manipcli.tactile.grid import GridSpec
 
@@ -82,21 +80,8 @@ class ObservationTable:
             "info": self.info,
         }
         arrays = {name: np.asarray(getattr(self, name)) for name in ARRAYS}
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.name}-", dir=path.parent, suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, metadata=np.array(json.dumps(meta)), **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            mask = os.umask(0)
-            os.umask(mask)
-            os.chmod(tmp, 0o666 & ~mask)
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        with atomic.replacing(path, "wb") as fh:
+            np.savez_compressed(fh, metadata=np.array(json.dumps(meta)), **arrays)
         return path
 
     @classmethod
