@@ -42,7 +42,7 @@ def test_simulated_observations_match_the_table_across_offsets(setup):
     model, hand, wrt, grid, table = setup
     names = [s.name for s in hand.sensors]
     cells = [(i, j, k) for i in range(5) for j in range(5) for k in (0, 2)][::2] + [(2, 2, 1)]
-    stop = tips = contact = 0
+    stop = tips = contact = every = 0
     for i, j, k in cells:
         offset = grid.axis(0)[i], grid.axis(1)[j], grid.axis(2)[k]
         with World() as world:
@@ -67,8 +67,10 @@ def test_simulated_observations_match_the_table_across_offsets(setup):
         touched = {c.sensor for c in obs.contacts}
         nominal = {names[s] for s in np.flatnonzero(table.sensor_touch[i, j, k])}
         tips += _tips(touched) == _tips(nominal)
+        every += touched == nominal
     n = len(cells)
-    assert contact / n >= 0.8 and stop / n >= 0.8 and tips / n >= 0.75, (contact, stop, tips, n)
+    assert contact / n >= 0.9 and stop / n >= 0.9 and tips / n >= 0.85, (contact, stop, tips, n)
+    assert every / n >= 0.8, (every, n)  # pads included
 
 
 def test_at_zero_offset_the_goal_grasp_closes_all_fingers_in_both(setup):

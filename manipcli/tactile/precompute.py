@@ -254,7 +254,7 @@ def compute_table(
     samples_per_segment: int = 8,
     max_step: float = 0.005,
     point_spacing: float = 0.008,
-    closing_samples: int = 16,
+    closing_samples: int = 64,
     contact_margin: float = 0.003,
     depth_cap: float = 0.025,
     T_world_obj_est: np.ndarray | None = None,
