@@ -112,9 +112,7 @@ class Invocation:
             )
 
 
-def _fail(
-    message: str, status: int, json_mode: bool, run: str | None, err_console: Any = None
-) -> None:
+def _fail(message: str, status: int, json_mode: bool, run: str | None) -> None:
     import json
 
     print(f"error: {message}", file=sys.stderr)
@@ -180,8 +178,6 @@ def execute(
     option_paths: dict[str, str],
 ) -> None:
     """Run one subcommand end to end (see the module docstring)."""
-    import json
-
     from manipcli.errors import BadInput
 
     guard = _StdoutToStderr() if json_mode else None
@@ -272,7 +268,6 @@ def execute(
             guard.__exit__()
     if status:
         raise typer.Exit(status)
-    _ = json  # keep the import local
 
 
 def command(
