@@ -22,5 +22,10 @@ for name in "${names[@]}"; do
   case " $TACTILE " in *" $name "*)
     manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 --runs-dir "$runs" -q ;;
   esac
+  # where sampling finds no Barrett grasp, goal grasps chosen by hand (the paper's were demonstrated)
+  case "$name" in
+    mug) manip record-grasp mug --hand barrett --grasp "0 0 0.14 3.14159 0 0" \
+           --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q ;;
+  esac
 done
 rm -rf "$runs"
