@@ -34,6 +34,26 @@ def setup(tmp_path_factory):
     return model, hand, wrt, grid, compute_table(model, hand, wrt, grid)
 
 
+def _simulate(model, hand, wrt, T_world_true):
+    """Run the WRT for the estimate at the origin, the object truly at ``T_world_true``."""
+    with World() as world:
+        world.add_plane()
+        body = world.load_object(model, T_world_true)  # the truth, used only to place it
+        state = hand.spawn(world, wrt.T_world_home)
+        return execute_wrt(
+            world,
+            hand,
+            state,
+            wrt,
+            np.eye(4),
+            body,
+            np.random.default_rng(0),
+            noise=False,
+            only_object=True,
+            guard="sensors",
+        )
+
+
 def _tips(names):
     return {n for n in names if n.endswith("_tip")}
 
@@ -45,22 +65,7 @@ def test_simulated_observations_match_the_table_across_offsets(setup):
     stop = tips = contact = every = 0
     for i, j, k in cells:
         offset = grid.axis(0)[i], grid.axis(1)[j], grid.axis(2)[k]
-        with World() as world:
-            world.add_plane()
-            body = world.load_object(model, T_planar(*offset))  # the truth, used only to place it
-            state = hand.spawn(world, wrt.T_world_home)
-            obs = execute_wrt(
-                world,
-                hand,
-                state,
-                wrt,
-                np.eye(4),
-                body,
-                np.random.default_rng(0),
-                noise=False,
-                only_object=True,
-                guard="sensors",
-            )
+        obs = _simulate(model, hand, wrt, T_planar(*offset))
         nominal_u = float(min(table.first_contact_u[i, j, k], wrt.k))
         contact += obs.arm_contact == (nominal_u < wrt.k - 1e-6)
         stop += abs(obs.stop_u - nominal_u) < 0.1
@@ -79,21 +84,6 @@ def test_at_zero_offset_the_goal_grasp_closes_all_fingers_in_both(setup):
     centre = tuple(v // 2 for v in grid.n)
     assert table.first_contact_u[centre] >= wrt.k  # the nominal trajectory reaches the grasp
     nominal = _tips(names[s] for s in np.flatnonzero(table.sensor_touch[centre]))
-    with World() as world:
-        world.add_plane()
-        body = world.load_object(model, np.eye(4))
-        state = hand.spawn(world, wrt.T_world_home)
-        obs = execute_wrt(
-            world,
-            hand,
-            state,
-            wrt,
-            np.eye(4),
-            body,
-            np.random.default_rng(0),
-            noise=False,
-            only_object=True,
-            guard="sensors",
-        )
+    obs = _simulate(model, hand, wrt, np.eye(4))
     assert not obs.arm_contact
     assert _tips(c.sensor for c in obs.contacts) == nominal and len(nominal) >= 2

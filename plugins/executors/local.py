@@ -171,34 +171,29 @@ class LocalExecutor(Executor):
 
     def _terminate(self) -> None:
         """Stop the pool at once: cancel queued work, terminate busy workers."""
+        self._stop(graceful=False)
+
+    def close(self) -> None:
+        """Stop the workers; safe to call twice, and the executor can be used again."""
+        # Nothing is running (map_unordered terminates the pool when it stops early),
+        # so the workers exit as soon as they read the shutdown sentinel.
+        self._stop(graceful=True)
+
+    def _stop(self, graceful: bool) -> None:
         pool, self._pool = self._pool, None
         if pool is None:
             return
         # The pool's own process table: the public API cannot stop a running task.
         processes = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
-        for process in processes:
-            process.join(JOIN_TIMEOUT)
-            if process.is_alive():
-                process.kill()
-                process.join(JOIN_TIMEOUT)
-
-    def close(self) -> None:
-        """Stop the workers; safe to call twice, and the executor can be used again."""
-        pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        # Nothing is running (map_unordered terminates the pool when it stops early),
-        # so the workers exit as soon as they read the shutdown sentinel.
-        pool.shutdown(wait=False, cancel_futures=True)
+        if not graceful:
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
         for process in processes:
             process.join(JOIN_TIMEOUT)
             if process.is_alive():
-                process.terminate()
+                process.terminate() if graceful else process.kill()
                 process.join(JOIN_TIMEOUT)
 
     def __repr__(self) -> str:
