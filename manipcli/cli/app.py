@@ -25,6 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.precompute_wrt",
         "Generate an object's WRTs and precompute their observation tables.",
     ),
+    "analyse": (
+        "manipcli.cli.analyse",
+        "Summarise, compare, plot and report runs; export them as ROS bags.",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",
