@@ -248,7 +248,10 @@ def load_runs(
     exclude: set[Path] | None = None,
     attachments: bool = False,
 ) -> list[LoadedRun]:
-    """Read every run named by ``items``, recognise its kind and apply ``where``."""
+    """Read every run named by ``items``, recognise its kind and apply ``where``.
+
+    Runs of ``manip analyse`` itself are skipped when there are others.
+    """
     from manipcli.analysis.kinds import kind_for
 
     conditions = [Condition.parse(w) for w in where or []]
@@ -259,4 +262,6 @@ def load_runs(
         trials = run.trials
         indices = sorted({m.data["index"] for m in run.messages if m.topic == "/manip/trials"})
         runs.append(LoadedRun(run, kind.name, run_params(run, kind.arguments), trials, indices))
+    # analyse's own runs record analyses, not results: skip them unless they are all there is
+    runs = [lr for lr in runs if lr.run.command != "analyse"] or runs
     return apply_where(runs, conditions) if conditions else runs

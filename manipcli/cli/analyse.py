@@ -70,9 +70,7 @@ def analyse(
         if export not in FORMATS:
             raise unknown("export format", export, FORMATS)
 
-    runs = load_runs(paths, where or [], exclude={inv.writer.path})
-    # analyse's own runs record analyses, not results: skip them unless named alone
-    results = [lr for lr in runs if lr.run.command != "analyse"] or runs
+    results = load_runs(paths, where or [], exclude={inv.writer.path})
     if not results:
         raise BadInput("no run is left after --where", "loosen the --where conditions")
     options = Options(confidence=confidence, interval=interval, by=tuple(by or ()), trial=trial)

@@ -1,0 +1,133 @@
+"""manip analyse's core: statistics, grouping and comparison, filters, figures, truncated runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from analyse_helpers import spatial_run, tactile_run
+from scipy.stats import fisher_exact
+
+from manipcli.analysis import Options, analyse, load_runs, plots, stats, write_outputs
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+# -- statistics ------------------------------------------------------------------------------
+
+
+def test_binomial_intervals_match_published_values():
+    # 8 of 10 at 95%: Wilson (0.490, 0.943), Clopper–Pearson (0.444, 0.975) (Newcombe 1998)
+    assert stats.wilson(8, 10) == pytest.approx((0.4902, 0.9433), abs=5e-4)
+    assert stats.clopper_pearson(8, 10) == pytest.approx((0.4439, 0.9748), abs=5e-4)
+    assert stats.wilson(0, 20)[0] == 0.0 and stats.wilson(20, 20)[1] == 1.0
+    assert stats.clopper_pearson(0, 20) == pytest.approx((0.0, 0.1684), abs=5e-4)
+
+
+def test_wilson_interval_covers_at_its_level():
+    import numpy as np
+
+    rng = np.random.default_rng(7)
+    p, n = 0.3, 60
+    hits = rng.binomial(n, p, 3000)
+    covered = np.mean([lo <= p <= hi for lo, hi in (stats.wilson(int(k), n, 0.9) for k in hits)])
+    assert 0.87 < covered < 0.93
+
+
+def test_rate_difference_uses_fisher_exact_and_z_for_large_samples():
+    # Fisher's lady tasting tea: 3 of 4 against 1 of 4, two-sided p = 0.4857
+    d = stats.compare_rates(3, 4, 1, 4)
+    assert d.test == "fisher-exact" and d.p_value == pytest.approx(0.4857, abs=1e-4)
+    assert d.difference == pytest.approx(0.5)
+    big = stats.compare_rates(600, 1000, 540, 1000)
+    assert big.test == "two-proportion-z" and big.p_value == pytest.approx(0.0069, abs=5e-4)
+
+
+def test_spread_percentiles_ignore_non_finite():
+    s = stats.spread([1, 2, 3, 4, float("nan"), 100])
+    assert s["n"] == 5 and s["p50"] == 3 and s["max"] == 100
+    assert stats.spread([]) == {"n": 0}
+
+
+# -- kinds still to come, written as their branches write them ------------------------------------
+
+
+def test_strategies_compared_with_actions_timings_failures_and_beliefs(tmp_path):
+    runs = tmp_path / "runs"
+    tactile_run(runs, "open-loop", [True] * 3 + [False] * 9, seed=1)
+    tactile_run(runs, "rrg-goal", [True] * 11 + [False] * 1, seed=2)
+    tactile_run(runs, "rrg-goal", [True] * 6, seed=3)
+    (section,) = analyse(load_runs([str(runs)]), Options(confidence=0.9))
+    assert section.kind == "generic"
+    data = section.data
+    assert data["keys"] == ["strategy"]
+    assert data["common"] == {"object": "drill", "uncertainty": "high"}
+    assert data["fields"]["actions"] == "n_actions" and "selection_ms" in data["fields"]["timings"]
+    ol, rg = data["groups"]
+    assert (ol["n"], ol["successes"], rg["n"], rg["successes"]) == (12, 3, 18, 17)
+    (cmp,) = data["comparisons"]
+    assert cmp["success"]["p_value"] == pytest.approx(fisher_exact([[3, 9], [17, 1]]).pvalue)
+    assert sum(ol["failures"].values()) == 9
+    # list-valued timings are pooled over every action of every trial
+    n_selections = sum(
+        len(t["selection_ms"])
+        for lr in section.runs
+        for t in lr.trials
+        if t["strategy"] == "rrg-goal"
+    )
+    assert rg["timings"]["selection_ms"]["n"] == n_selections
+    names = {f.name for f in section.figures}
+    assert {
+        "generic-success",
+        "generic-success-vs-actions",
+        "generic-failures",
+        "generic-timings",
+    } <= names
+    assert "generic-belief-trial-0" in names
+
+
+def test_belief_snapshots_of_a_chosen_trial(tmp_path):
+    tactile_run(tmp_path / "runs", "rrg-goal", [True, False, True], seed=4)
+    sections = analyse(load_runs([str(tmp_path / "runs")]), Options(trial=2))
+    written = write_outputs(sections, plots_dir=tmp_path / "plots")
+    belief = [p for p in written["figures"] if "belief" in Path(p).name]
+    assert [Path(p).name for p in belief] == ["generic-belief-trial-2.png"]
+    assert Path(belief[0]).read_bytes().startswith(PNG)
+    _, trial, snaps = plots.belief_snapshots(sections[0].runs, 2)
+    steps = sections[0].runs[0].trials[2]["n_actions"]
+    assert trial == 2 and len(snaps) == steps  # one snapshot per action of that trial
+
+
+def test_where_on_trial_fields_of_synthetic_runs(tmp_path):
+    runs = tmp_path / "runs"
+    tactile_run(runs, "rrg-goal", [True, False, True, True], seed=5)
+    spatial_run(runs)
+    kept = load_runs([str(runs)], where=["success=false"])
+    assert kept and all(t["success"] is False for lr in kept for t in lr.trials)
+    assert sum(lr.filtered_out for lr in kept) == 5
+    only = load_runs([str(runs)], where=["mode=dynamic"])
+    assert [lr.run.command for lr in only] == ["simulate-conveyor"]
+
+
+def test_json_is_one_object_on_stdout(manip, tmp_path):
+    spatial_run(tmp_path / "runs")
+    r = manip("analyse", "runs", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r
+    out = json.loads(r.stdout)
+    (group,) = out["kinds"]["generic"]["groups"]
+    assert group["successes"] == 2 and group["failures"] == {"no plan in time": 1}
+    assert set(group["timings"]) == {"perception_ms", "planning_ms"}
+
+
+def test_truncated_run_keeps_the_trials_of_complete_chunks(tmp_path):
+    path = tactile_run(tmp_path, "rrg-goal", [True, False] * 20, seed=6)
+    data = path.read_bytes()
+    cut = tmp_path / "cut" / "cut.mcap"
+    cut.parent.mkdir()
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    (section,) = analyse(load_runs([str(cut)]))
+    (group,) = section.data["groups"]
+    assert 0 < group["n"] < 40
+    assert group["successes"] == (group["n"] + 1) // 2  # the first trials, intact
+    assert any("cut short" in note for note in section.notes)
