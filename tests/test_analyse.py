@@ -131,3 +131,11 @@ def test_truncated_run_keeps_the_trials_of_complete_chunks(tmp_path):
     assert 0 < group["n"] < 40
     assert group["successes"] == (group["n"] + 1) // 2  # the first trials, intact
     assert any("cut short" in note for note in section.notes)
+
+
+def test_own_runs_are_not_analysed(manip, tmp_path):
+    spatial_run(tmp_path / "runs")
+    first = manip("analyse", "runs", "--json", cwd=tmp_path).json()
+    second = manip("analyse", "runs", "--json", cwd=tmp_path).json()
+    assert len(list((tmp_path / "runs").glob("*-analyse-*.mcap"))) == 2
+    assert first["runs"] == second["runs"] and len(second["runs"]) == 1

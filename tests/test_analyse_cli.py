@@ -142,10 +142,3 @@ def test_foreign_files_are_refused(manip, tmp_path):
         load_runs([str(tmp_path / "missing" / "*.mcap")])
     with pytest.raises(BadInput, match="not key=value"):
         load_runs([str(tmp_path / "other.mcap")], where=["hand"])
-
-
-def test_own_runs_are_not_analysed(manip, real):
-    first = _analyse(manip, real, "runs")
-    second = _analyse(manip, real, "runs")
-    assert first["runs"] == second["runs"]
-    assert not any("analyse" in Path(p).name for p in second["runs"])
