@@ -186,3 +186,35 @@ def test_unknown_format_and_missing_out(manip, spatial, tmp_path):
         manip("analyse", str(spatial), "--export", "rosbag3", "--out", "x", cwd=tmp_path), "rosbag3"
     )
     assert_bad_input(manip("analyse", str(spatial), "--export", "rosbag2", cwd=tmp_path), "--out")
+
+
+@pytest.mark.parametrize("fmt", ["rosbag2", "rosbag1"])
+def test_every_scene_primitive_becomes_a_marker(fmt):
+    from manipcli.runs import foxglove
+
+    entity = foxglove.scene_entity("e", "world")
+    entity["arrows"] = [
+        {"pose": foxglove.pose(np.eye(4)), "shaft_length": 0.1, "head_length": 0.02}
+    ]
+    entity["cylinders"] = [{"pose": foxglove.pose(np.eye(4)), "size": {"x": 1, "y": 1, "z": 2}}]
+    entity["texts"] = [{"pose": foxglove.pose(np.eye(4)), "text": "hi", "font_size": 0.05}]
+    square = [{"x": 0, "y": 0, "z": 0}, {"x": 1, "y": 0, "z": 0}, {"x": 1, "y": 1, "z": 0}]
+    entity["lines"] = [{"type": 1, "pose": foxglove.pose(np.eye(4)), "points": square}]
+    update = foxglove.scene_update([entity], deletions=[{"type": 1, "id": ""}])
+    fields = ex.to_ros("foxglove.SceneUpdate", update)
+    store = ex.typestore(fmt)
+    msg = ex.build(store, "visualization_msgs/msg/MarkerArray", fields)
+    serialize = store.serialize_cdr if fmt == "rosbag2" else store.serialize_ros1
+    deserialize = store.deserialize_cdr if fmt == "rosbag2" else store.deserialize_ros1
+    back = deserialize(serialize(msg, msg.__msgtype__), msg.__msgtype__)
+    kinds = [(m.action, m.type) for m in back.markers]
+    assert kinds == [
+        (3, 0),
+        (0, 0),
+        (0, 3),
+        (0, 9),
+        (0, 4),
+    ]  # deleteall, arrow, cylinder, text, strip
+    assert back.markers[3].text == "hi" and back.markers[2].scale.z == 2
+    assert len(back.markers[4].points) == 4  # the loop is closed
+    assert back.markers[1].scale.x == pytest.approx(0.12)

@@ -252,22 +252,21 @@ def _markers(update: dict) -> list[dict]:
                     m["scale"] = {"x": 1, "y": 1, "z": 1}
                 m["color"] = dict(prim.get("color", {}))
                 markers.append(m)
-            if key == "cylinders":
-                for prim in e.get("lines", []) or []:
-                    pts = prim.get("points", []) or []
-                    if int(prim.get("type", 0)) == 1 and pts:  # LINE_LOOP: close it
-                        pts = [*pts, pts[0]]
-                    m = dict(
-                        common,
-                        id=i,
-                        type=5 if int(prim.get("type", 0)) == 2 else 4,
-                        pose=_pose(prim.get("pose")),
-                        scale={"x": prim.get("thickness", 0.01)},
-                        color=dict(prim.get("color", {})),
-                        points=pts,
-                    )
-                    i += 1
-                    markers.append(m)
+        for prim in e.get("lines", []) or []:
+            pts = prim.get("points", []) or []
+            if int(prim.get("type", 0)) == 1 and pts:  # LINE_LOOP: close it
+                pts = [*pts, pts[0]]
+            m = dict(
+                common,
+                id=i,
+                type=5 if int(prim.get("type", 0)) == 2 else 4,
+                pose=_pose(prim.get("pose")),
+                scale={"x": prim.get("thickness", 0.01)},
+                color=dict(prim.get("color", {})),
+                points=pts,
+            )
+            i += 1
+            markers.append(m)
     return markers
 
 
