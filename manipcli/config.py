@@ -177,6 +177,16 @@ class TactileConfig(Section):
     wrt: WRTConfig = WRTConfig()
 
 
+class AnalyseConfig(Section):
+    confidence: float = Field(
+        0.95, gt=0.5, lt=1, description="Level of analyse's binomial intervals (--confidence)."
+    )
+    interval: Literal["wilson", "clopper-pearson"] = Field(
+        "wilson", description="Binomial interval of success rates (--interval)."
+    )
+    dpi: int = Field(110, ge=30, le=600, description="Resolution of analyse's PNG figures.")
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -190,6 +200,7 @@ class ManipConfig(Section):
     model_object: ModelObjectConfig = ModelObjectConfig()
     record_grasp: RecordGraspConfig = RecordGraspConfig()
     tactile: TactileConfig = TactileConfig()
+    analyse: AnalyseConfig = AnalyseConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

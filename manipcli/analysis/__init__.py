@@ -47,6 +47,7 @@ def write_outputs(
     plots_dir: Path | None = None,
     report: Path | None = None,
     argv: list[str] | None = None,
+    dpi: int = 110,
 ) -> dict[str, list[str]]:
     """Draw the figures to ``plots_dir`` and write ``report`` (.md or .html); paths written.
 
@@ -64,7 +65,7 @@ def write_outputs(
     for section in sections:
         for figure in section.figures:
             pngs.setdefault(section.kind, []).append(
-                (figure.name, figure.title, plots.render(figure))
+                (figure.name, figure.title, plots.render(figure, dpi))
             )
     figure_dir = plots_dir
     if figure_dir is None and report is not None and report.suffix.lower() != ".html":

@@ -139,7 +139,7 @@ class TrialKind(Kind):
         "planner",
     )
     #: config prefixes that never define a condition (replicates differ only in these)
-    ignored_config: tuple[str, ...] = ("seed", "runs.", "executor.", "library.")
+    ignored_config: tuple[str, ...] = ("seed", "runs.", "executor.", "library.", "analyse.")
     #: a trial field is a timing when its name ends with one of these (value: unit)
     timing_suffixes: dict[str, str] = {"_ms": "ms", "_seconds": "s", "seconds": "s", "_s": "s"}
 

@@ -16,6 +16,7 @@ app = typer.Typer()
     "same kind: success rates with binomial intervals and tests of the difference, timings "
     "with percentiles. --plots writes PNG figures, --report a Markdown or self-contained HTML "
     "report, --export a ROS 2 or ROS 1 bag.",
+    option_paths={"confidence": "analyse.confidence", "interval": "analyse.interval"},
 )
 def analyse(
     inv: Invocation,
@@ -28,11 +29,11 @@ def analyse(
     by: list[str] | None = typer.Option(
         None, "--by", help="Group trials by these keys instead of the kind's own (repeatable)."
     ),
-    confidence: float = typer.Option(
-        0.95, "--confidence", min=0.5, max=0.9999, help="Level of the binomial intervals."
+    confidence: float | None = typer.Option(
+        None, "--confidence", help="Level of the binomial intervals (config analyse.confidence)."
     ),
-    interval: str = typer.Option(
-        "wilson", "--interval", help="Binomial interval: wilson or clopper-pearson."
+    interval: str | None = typer.Option(
+        None, "--interval", help="Binomial interval: wilson or clopper-pearson (analyse.interval)."
     ),
     plots: Path | None = typer.Option(None, "--plots", help="Write PNG figures to this folder."),
     report: Path | None = typer.Option(
@@ -54,6 +55,9 @@ def analyse(
     from manipcli.analysis.stats import INTERVALS
     from manipcli.errors import BadInput, unknown
 
+    # explicit options are already folded into the config (highest priority), validated
+    cfg = inv.config.analyse
+    confidence, interval = cfg.confidence, cfg.interval
     if interval not in INTERVALS:
         raise unknown("interval", interval, list(INTERVALS))
     if report is not None and report.suffix.lower() not in (".md", ".html", ".htm"):
