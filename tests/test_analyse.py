@@ -10,6 +10,7 @@ from analyse_helpers import spatial_run, tactile_run
 from scipy.stats import fisher_exact
 
 from manipcli.analysis import Options, analyse, load_runs, plots, stats, write_outputs
+from manipcli.errors import BadInput
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -139,3 +140,14 @@ def test_own_runs_are_not_analysed(manip, tmp_path):
     second = manip("analyse", "runs", "--json", cwd=tmp_path).json()
     assert len(list((tmp_path / "runs").glob("*-analyse-*.mcap"))) == 2
     assert first["runs"] == second["runs"] and len(second["runs"]) == 1
+
+
+def test_by_groups_on_request_and_refuses_unknown_keys(tmp_path):
+    runs = tmp_path / "runs"
+    tactile_run(runs, "rrg-goal", [True, False, True, True], seed=8)
+    tactile_run(runs, "open-loop", [False, False, True], seed=9)
+    (section,) = analyse(load_runs([str(runs)]), Options(by=("uncertainty",)))
+    (group,) = section.data["groups"]  # strategy pooled: only uncertainty groups
+    assert group["label"] == {"uncertainty": "high"} and group["n"] == 7
+    with pytest.raises(BadInput, match="--by colour"):
+        analyse(load_runs([str(runs)]), Options(by=("colour",)))

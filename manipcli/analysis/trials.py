@@ -218,6 +218,14 @@ class TrialKind(Kind):
                         label[key] = value
                 rows.append((label, flat, lr.name))
         present = [k for k in candidates if any(k in r[0] for r in rows)]
+        missing = [k for k in options.by if k not in present]
+        if missing and rows:
+            from manipcli.errors import BadInput
+
+            raise BadInput(
+                f"--by {missing[0]}: no {self.name} trial or run has that key",
+                "group by a trial field or a run parameter, e.g. --by hand",
+            )
         values = {k: {_hashable(r[0].get(k)) for r in rows} for k in present}
         keys = [k for k in present if len(values[k]) > 1 or k in options.by]
         common = {k: rows[0][0].get(k) for k in present if k not in keys}
@@ -385,6 +393,9 @@ class TrialKind(Kind):
             out.append(item)
             if len(out) >= MAX_COMPARISONS:
                 break
+        # the key compared first, then what is held the same
+        keyed = {k: i for i, k in enumerate(keys)}
+        out.sort(key=lambda c: (keyed[c["key"]], [str(_hashable(v)) for v in c["same"].values()]))
         return out
 
     def comparison_table(self, comparisons, success, timings) -> Table:
@@ -393,7 +404,7 @@ class TrialKind(Kind):
             cols += ["success a", "success b", "a − b", "p"]
         timing = next(iter(timings), None)
         if timing:
-            cols += [f"{timing} median a", "median b", "p "]
+            cols += [f"{timing} median a", "median b", "p (timing)"]
         rows = []
         for c in comparisons:
             same = ", ".join(f"{k}={_fmt_value(v)}" for k, v in c["same"].items()) or "–"
