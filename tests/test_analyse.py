@@ -85,7 +85,12 @@ def test_strategies_compared_with_actions_timings_failures_and_beliefs(tmp_path)
         "generic-failures",
         "generic-timings",
     } <= names
-    assert "generic-belief-trial-0" in names
+    assert any(n.startswith("generic-belief-trial-") for n in names)
+    # by default the first trial whose belief changed: open-loop trials have one snapshot
+    run_name, trial, snaps = plots.belief_snapshots(section.runs, None)
+    assert len(snaps) > 1 and "open-loop" not in str(
+        next(lr.run.argv for lr in section.runs if lr.name == run_name)
+    )
 
 
 def test_belief_snapshots_of_a_chosen_trial(tmp_path):

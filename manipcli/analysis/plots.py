@@ -180,13 +180,35 @@ def belief_snapshots(
     ``trial/i/...``. Without ``trial`` the first trial that has snapshots is shown;
     snapshots that name no trial are all shown.
     """
+    if trial is None:
+        # by default the first trial whose belief changed (more than one snapshot)
+        first = None
+        for lr in runs:
+            snaps = _belief_entities(lr)
+            for t in sorted({t for _, t, _ in snaps if t is not None}):
+                picked = [(ns, e) for ns, tt, e in snaps if tt == t]
+                if len(picked) > 1:
+                    return lr.name, t, picked
+                first = first or (lr.name, t, picked)
+        if first is not None:
+            return first
+    return _trial_snapshots(runs, trial)
+
+
+def _belief_entities(lr) -> list[tuple[int, int | None, dict]]:
+    return [
+        (m.log_time_ns, _entity_trial(entity), entity)
+        for m in lr.run.messages
+        if m.schema == "foxglove.SceneUpdate" and "belief" in m.topic
+        for entity in m.data.get("entities", [])
+    ]
+
+
+def _trial_snapshots(
+    runs: list, trial: int | None
+) -> tuple[str, int | None, list[tuple[int, dict]]]:
     for lr in runs:
-        snaps: list[tuple[int, int | None, dict]] = []
-        for m in lr.run.messages:
-            if m.schema != "foxglove.SceneUpdate" or "belief" not in m.topic:
-                continue
-            for entity in m.data.get("entities", []):
-                snaps.append((m.log_time_ns, _entity_trial(entity), entity))
+        snaps = _belief_entities(lr)
         if not snaps:
             continue
         trials = sorted({t for _, t, _ in snaps if t is not None})
@@ -257,15 +279,11 @@ def belief_snapshots_figure(runs: list, options, stem: str):
             ax.tick_params(labelsize="x-small")
         for ax in axes[len(snaps) :]:
             ax.set_visible(False)
-        fig.suptitle(
-            f"belief of trial {trial if trial is not None else '?'} in {run_name} (x, y in m)",
-            fontsize="small",
-        )
 
     n = len(snaps)
     return Figure(
         f"{stem}-belief-trial-{trial if trial is not None else 'all'}",
-        f"belief snapshots, trial {trial} of {run_name}",
+        f"belief of trial {trial} (x, y in m)\n{run_name}",
         draw,
-        size=(min(4, n) * 2.4 + 0.4, math.ceil(n / 4) * 2.6 + 0.5),
+        size=(max(5.0, min(4, n) * 2.4 + 0.4), math.ceil(n / 4) * 2.6 + 0.5),
     )
