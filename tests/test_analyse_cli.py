@@ -48,7 +48,8 @@ def test_every_kind_is_recognised_and_compared(manip, real):
     assert cmp["key"] == "hand" and cmp["success"]["p_value"] == pytest.approx(expected.pvalue)
     assert "sim_seconds" in cmp["timings"]
     assert out["kinds"]["model-object"]["objects"][0]["name"] == "teabox"
-    assert out["kinds"]["precompute-wrt"]["tables"] == 7
+    (wrt_run,) = (real / "runs").glob("*precompute-wrt*")
+    assert out["kinds"]["precompute-wrt"]["tables"] == len(read_run(wrt_run).trials) > 0
 
 
 def test_human_summary_shows_tables(manip, real):

@@ -18,12 +18,13 @@ from manipcli.analysis.results import Section, Table
 
 def rich_table(table: Table):
     from rich.table import Table as RichTable
+    from rich.text import Text
 
     out = RichTable(title=table.title, caption=table.caption or None, title_justify="left")
     for col in table.columns:
         out.add_column(col, overflow="fold")
     for row in table.rows:
-        out.add_row(*row)
+        out.add_row(*(Text(str(c)) for c in row))  # values are text, never rich markup
     return out
 
 

@@ -106,12 +106,18 @@ def runs_table(runs: list[LoadedRun], title: str) -> Table:
 
 
 def truncation_notes(runs: list[LoadedRun]) -> list[str]:
-    return [
-        f"{lr.name} was cut short ({lr.run.truncation_error}): read up to its last complete "
-        f"chunk, {len(lr.run.trials)} trials recovered"
-        for lr in runs
-        if lr.run.truncated
-    ]
+    """Notes on runs cut short (read up to their last complete chunk) and runs that failed."""
+    notes = []
+    for lr in runs:
+        run = lr.run
+        if run.truncated:
+            notes.append(
+                f"{lr.name} was cut short ({run.truncation_error}): read up to its last "
+                f"complete chunk, {len(run.trials)} trials recovered"
+            )
+        elif run.exit_status not in (0, None):
+            notes.append(f"{lr.name} ended with exit status {run.exit_status}")
+    return notes
 
 
 @register
@@ -246,7 +252,8 @@ class TrialKind(Kind):
     # -- summary --------------------------------------------------------------------------
     def summarise(self, runs: list[LoadedRun], options: Options) -> Section:
         section = Section(self.name, self.title if self.name != "generic" else "other runs", runs)
-        section.tables.append(runs_table(runs, f"{self.name} runs"))
+        generic = self.name == "generic"
+        section.tables.append(runs_table(runs, "other runs" if generic else f"{self.name} runs"))
         section.notes.extend(truncation_notes(runs))
         all_flats = [f for lr in runs for f in lr.flat_trials()]
         if not all_flats:

@@ -49,6 +49,8 @@ def analyse(
         None, "--out", help="Export target: a folder (rosbag2) or FILE.bag (rosbag1)."
     ),
 ) -> dict:
+    from rich.text import Text
+
     from manipcli.analysis import Options, load_runs, write_outputs
     from manipcli.analysis import analyse as run_analysis
     from manipcli.analysis import report as rep
@@ -88,7 +90,7 @@ def analyse(
             inv.show(rep.rich_table(table))
         for note in section.notes:
             if "cut short" not in note:
-                inv.show(f"[dim]{note}[/dim]")
+                inv.show(Text(note, style="dim"))
 
     import sys
 
