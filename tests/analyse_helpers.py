@@ -111,12 +111,14 @@ def belief_update(trial: int, step: int, rng: np.random.Generator) -> dict:
     return foxglove.scene_update([entity])
 
 
-def tactile_run(folder: Path, strategy: str, outcomes: list[bool], seed: int = 0) -> Path:
+def tactile_run(
+    folder: Path, strategy: str, outcomes: list[bool], seed: int = 0, target: float = 0.9
+) -> Path:
     """A simulate-tactile-like run: trials with success, actions, selection times, beliefs."""
     rng = np.random.default_rng(seed)
     config = {
         "seed": seed,
-        "tactile": {"grid": "9x9x5", "target_success": 0.9},
+        "tactile": {"grid": "9x9x5", "target_success": target},
         "runs": {"dir": "runs"},
     }
     w = writer(

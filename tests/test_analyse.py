@@ -63,7 +63,7 @@ def test_strategies_compared_with_actions_timings_failures_and_beliefs(tmp_path)
     assert section.kind == "generic"
     data = section.data
     assert data["keys"] == ["strategy"]
-    assert data["common"] == {"object": "drill", "uncertainty": "high"}
+    assert data["common"] == {"object": "drill", "uncertainty": "high", "target_success": 0.9}
     assert data["fields"]["actions"] == "n_actions" and "selection_ms" in data["fields"]["timings"]
     ol, rg = data["groups"]
     assert (ol["n"], ol["successes"], rg["n"], rg["successes"]) == (12, 3, 18, 17)
@@ -156,3 +156,24 @@ def test_by_groups_on_request_and_refuses_unknown_keys(tmp_path):
     assert group["label"] == {"uncertainty": "high"} and group["n"] == 7
     with pytest.raises(BadInput, match="--by colour"):
         analyse(load_runs([str(runs)]), Options(by=("colour",)))
+
+
+def test_success_against_actions_joins_target_success_levels(tmp_path):
+    runs = tmp_path / "runs"
+    for i, (strategy, target) in enumerate(
+        [("rrg-goal", 0.5), ("rrg-goal", 0.9), ("rrg-info", 0.5), ("rrg-info", 0.9)]
+    ):
+        tactile_run(runs, strategy, [True, True, False, True], seed=10 + i, target=target)
+    (section,) = analyse(load_runs([str(runs)]))
+    # the config value is one key, found by its last part, not a second copy of it
+    assert section.data["keys"] == ["strategy", "target_success"]
+    assert len(section.data["groups"]) == 4
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    plots.success_vs_actions(fig, section.data["groups"], section.data["keys"])
+    (ax,) = fig.axes
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        "strategy=rrg-goal",
+        "strategy=rrg-info",
+    ]

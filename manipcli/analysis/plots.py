@@ -82,15 +82,22 @@ def success_rates(fig, groups: list[dict], keys: list[str], level: str) -> None:
         ax.legend(fontsize="small")
 
 
+ALONG_LINE = ("target_success",)  # keys that move a point along its line, not a new line
+
+
 def success_vs_actions(fig, groups: list[dict], keys: list[str]) -> None:
-    """Each group's success rate against its mean number of actions; lines join a strategy."""
+    """Each group's success rate against its mean number of actions.
+
+    Groups that differ only in a key of ``ALONG_LINE`` (the target success rate, as in the
+    tactile paper's Fig. 9) are joined by one line; the other keys name the lines.
+    """
     ax = fig.subplots()
-    line_key = next((k for k in ("strategy", "policy", "planner") if k in keys), None)
+    line_keys = [k for k in keys if k not in ALONG_LINE]
     lines: dict[str, list[dict]] = {}
     for g in groups:
         if not g.get("n") or not g.get("actions", {}).get("n"):
             continue
-        name = _label(g["label"][line_key]) if line_key else "groups"
+        name = ", ".join(f"{k}={_label(g['label'][k])}" for k in line_keys)
         lines.setdefault(name, []).append(g)
     for name, gs in lines.items():
         gs = sorted(gs, key=lambda g: g["actions"]["mean"])
@@ -100,13 +107,13 @@ def success_vs_actions(fig, groups: list[dict], keys: list[str]) -> None:
             [100 * (g["success_rate"] - g["ci"][0]) for g in gs],
             [100 * (g["ci"][1] - g["success_rate"]) for g in gs],
         ]
-        ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=name if line_key else None)
+        ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=name or None)
     ax.set_xlabel("mean number of actions")
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)
     ax.grid(alpha=0.3)
-    if line_key:
-        ax.legend(fontsize="small", title=line_key)
+    if any(lines):
+        ax.legend(fontsize="small")
 
 
 def failures(fig, groups: list[dict]) -> None:

@@ -143,6 +143,8 @@ class TrialKind(Kind):
         "policy",
         "mode",
         "planner",
+        "target_success",
+        "belt_speed",
     )
     #: config prefixes that never define a condition (replicates differ only in these)
     ignored_config: tuple[str, ...] = ("seed", "runs.", "executor.", "library.", "analyse.")
@@ -200,7 +202,8 @@ class TrialKind(Kind):
         keys = sorted(set().union(*configs)) if configs else []
         out = []
         for key in keys:
-            if key.startswith(self.ignored_config) or key in self.conditions:
+            # a config value that is a condition already (tactile.target_success) is not a second
+            if key.startswith(self.ignored_config) or key.rsplit(".", 1)[-1] in self.conditions:
                 continue
             values = {_hashable(c.get(key)) for c in configs}
             if len(values) > 1:
