@@ -177,3 +177,16 @@ def test_success_against_actions_joins_target_success_levels(tmp_path):
         "strategy=rrg-goal",
         "strategy=rrg-info",
     ]
+
+
+def test_markdown_report_links_figures_in_the_plots_folder(tmp_path):
+    import re
+
+    tactile_run(tmp_path / "runs", "rrg-goal", [True, False, True], seed=12)
+    sections = analyse(load_runs([str(tmp_path / "runs")]))
+    report = tmp_path / "docs" / "results.md"
+    written = write_outputs(sections, plots_dir=tmp_path / "figures", report=report)
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report.read_text())
+    assert sorted(links) == sorted(f"../figures/{Path(p).name}" for p in written["figures"])
+    assert all((report.parent / link).read_bytes().startswith(PNG) for link in links)
+    assert not (tmp_path / "docs" / "results_files").exists()

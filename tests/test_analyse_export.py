@@ -218,3 +218,14 @@ def test_every_scene_primitive_becomes_a_marker(fmt):
     assert back.markers[3].text == "hi" and back.markers[2].scale.z == 2
     assert len(back.markers[4].points) == 4  # the loop is closed
     assert back.markers[1].scale.x == pytest.approx(0.12)
+
+
+def test_truncated_run_exports_what_was_recovered(spatial, tmp_path):
+    data = spatial.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    run = read_run(cut)
+    assert run.truncated and run.messages
+    ex.export(run, "rosbag2", tmp_path / "bag")
+    assert counts(read_bag(tmp_path / "bag")) == {**run.topics(), ex.RUN_TOPIC: 1}
+    assert json.loads(read_bag(tmp_path / "bag")[ex.RUN_TOPIC][0][2].data)["truncated"] is True
