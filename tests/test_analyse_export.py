@@ -229,3 +229,14 @@ def test_truncated_run_exports_what_was_recovered(spatial, tmp_path):
     ex.export(run, "rosbag2", tmp_path / "bag")
     assert counts(read_bag(tmp_path / "bag")) == {**run.topics(), ex.RUN_TOPIC: 1}
     assert json.loads(read_bag(tmp_path / "bag")[ex.RUN_TOPIC][0][2].data)["truncated"] is True
+
+
+def test_ros1_types_carry_ros_md5sums(spatial, tmp_path):
+    """ROS 1 tools match types by md5: TFMessage (added by manip) must hash as ROS's own."""
+    from rosbags.rosbag1 import Reader
+
+    ex.export(read_run(spatial), "rosbag1", tmp_path / "run.bag")
+    with Reader(tmp_path / "run.bag") as reader:
+        md5 = {c.topic: c.digest for c in reader.connections}
+    assert md5["/tf"] == "94810edda583a504dfda3829e70d7eec"  # tf2_msgs/TFMessage
+    assert md5["/manip/trials"] == "992ce8a1687cec8c8bd883ec73ca41d1"  # std_msgs/String

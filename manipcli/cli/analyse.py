@@ -40,7 +40,10 @@ def analyse(
         None, "--report", help="Write a report: FILE.md (figures beside it) or FILE.html."
     ),
     trial: int | None = typer.Option(
-        None, "--trial", min=0, help="Trial whose belief snapshots to draw (default: the first)."
+        None,
+        "--trial",
+        min=0,
+        help="Trial whose belief snapshots to draw (default: the first whose belief changed).",
     ),
     export: str | None = typer.Option(
         None, "--export", help="Export to a bag: rosbag2 or rosbag1."
