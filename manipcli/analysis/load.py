@@ -185,14 +185,20 @@ def matches(actual: Any, wanted: str) -> bool:
     return str(actual) == text
 
 
+def _resolve(keys, key: str) -> tuple[bool, str]:
+    """``key`` itself if in ``keys``, or the one dotted key that ends with ``.key``."""
+    if key in keys:
+        return True, key
+    tails = [k for k in keys if k.endswith("." + key)]
+    if len(tails) == 1:
+        return True, tails[0]
+    return False, ""
+
+
 def _lookup(flat: dict[str, Any], key: str) -> tuple[bool, Any]:
     """``flat[key]``, or the one entry whose dotted key ends with ``.key``."""
-    if key in flat:
-        return True, flat[key]
-    tails = [k for k in flat if k.endswith("." + key)]
-    if len(tails) == 1:
-        return True, flat[tails[0]]
-    return False, None
+    found, name = _resolve(flat, key)
+    return (True, flat[name]) if found else (False, None)
 
 
 def apply_where(runs: list[LoadedRun], conditions: list[Condition]) -> list[LoadedRun]:

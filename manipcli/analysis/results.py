@@ -51,6 +51,8 @@ class Section:
     figures: list[Figure] = field(default_factory=list)
     data: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: the trial groups behind the tables (``trials.Group``), for kinds that add views
+    groups: list[Any] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
         return {

@@ -18,7 +18,7 @@ from typing import Any
 
 from manipcli.analysis import plots, stats
 from manipcli.analysis.kinds import Kind, register
-from manipcli.analysis.load import LoadedRun, _lookup, flatten
+from manipcli.analysis.load import LoadedRun, _lookup, _resolve, flatten
 from manipcli.analysis.results import Figure, Options, Section, Table
 
 MAX_COMPARISONS = 60
@@ -217,14 +217,25 @@ class TrialKind(Kind):
         )
         rows: list[tuple[dict[str, Any], dict[str, Any], str]] = []
         for lr in runs:
-            for flat in lr.flat_trials():
+            flats = lr.flat_trials()
+            # resolve each key once per run: a trial field's full name, else a run parameter
+            fields = set().union(*flats) if flats else set()
+            in_trial: dict[str, str] = {}
+            in_run: dict[str, Any] = {}
+            for key in candidates:
+                found, name = _resolve(fields, key)
+                if found:
+                    in_trial[key] = name
+                found, value = _lookup(lr.params, key)
+                if found:
+                    in_run[key] = value
+            for flat in flats:
                 label = {}
                 for key in candidates:
-                    found, value = _lookup(flat, key)
-                    if not found:
-                        found, value = _lookup(lr.params, key)
-                    if found:
-                        label[key] = value
+                    if key in in_trial and in_trial[key] in flat:
+                        label[key] = flat[in_trial[key]]
+                    elif key in in_run:
+                        label[key] = in_run[key]
                 rows.append((label, flat, lr.name))
         present = [k for k in candidates if any(k in r[0] for r in rows)]
         missing = [k for k in options.by if k not in present]
@@ -263,6 +274,7 @@ class TrialKind(Kind):
             section.data["groups"] = []
             return section
         groups, common, keys = self.group(runs, options)
+        section.groups = groups
         success = self.success_field(all_flats)
         failure = self.failure_field(all_flats)
         actions = self.action_field(all_flats)
@@ -516,7 +528,7 @@ class TrialKind(Kind):
             k for k in fields["timings"] if any(g["timings"][k].get("n", 0) > 1 for g in groups)
         ]
         if timed:
-            values = self.timing_values(section.runs, keys, options, timed)
+            values = self.timing_values(section.groups, keys, timed)
             out.append(
                 Figure(
                     f"{stem}-timings",
@@ -530,9 +542,8 @@ class TrialKind(Kind):
             out.append(belief)
         return out
 
-    def timing_values(self, runs, keys, options, timed) -> dict[str, dict[str, list[float]]]:
+    def timing_values(self, groups, keys, timed) -> dict[str, dict[str, list[float]]]:
         """timing field → group name → pooled values."""
-        groups, _, keys = self.group(runs, options)
         return {
             key: {
                 g.name(keys): [v for t in g.trials for v in (_numbers(t.get(key)) or [])]

@@ -22,7 +22,7 @@ class RecordGrasp(TrialKind):
         section = super().summarise(runs, options)
         if not section.data.get("groups"):
             return section
-        groups, _, keys = self.group(runs, options)
+        groups, keys = section.groups, section.data["keys"]
         rows, slips = [], []
         for g in groups:
             held = [t for t in g.trials if t.get("kept") and "slip_mm" in t]
