@@ -36,6 +36,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+# the decision procedures' interface lives with the tactile system (light to import)
+from manipcli.tactile.decision import Strategy
+
 if TYPE_CHECKING:  # the sim layer imports pybullet; keep it out of import time
     from manipcli.sim.world import World
 
@@ -308,6 +311,13 @@ EXTENSION_POINTS: dict[str, ExtensionPoint] = {
             Executor,
             "manipcli.testing:check_executor",
             "Runs independent trials, locally or on a cluster.",
+        ),
+        ExtensionPoint(
+            "strategies",
+            "manip.strategies",
+            Strategy,
+            "manipcli.testing:check_strategy",
+            "A tactile decision procedure: the next WRT to run, or grasp.",
         ),
     ]
 }

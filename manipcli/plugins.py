@@ -16,7 +16,7 @@ from manipcli.errors import BadInput, unknown
 if TYPE_CHECKING:
     from manipcli.config import ResolvedConfig
 
-KINDS = ("hands", "objects", "planners", "tasks", "executors")
+KINDS = ("hands", "objects", "planners", "tasks", "executors", "strategies")
 GROUP_PREFIX = "manip."
 
 _registered: dict[str, dict[str, Any]] = {kind: {} for kind in KINDS}

@@ -9,6 +9,19 @@ of scikit-learn's ``check_estimator``::
 """
 
 from manipcli.testing_hands import check_hand
-from manipcli.testing_plugins import check_executor, check_object_source, check_planner, check_task
+from manipcli.testing_plugins import (
+    check_executor,
+    check_object_source,
+    check_planner,
+    check_strategy,
+    check_task,
+)
 
-__all__ = ["check_executor", "check_hand", "check_object_source", "check_planner", "check_task"]
+__all__ = [
+    "check_executor",
+    "check_hand",
+    "check_object_source",
+    "check_planner",
+    "check_strategy",
+    "check_task",
+]

@@ -479,3 +479,144 @@ def check_task(task_cls: type[Task]) -> None:
     ):
         raise _fail(task_cls, f"parameters must be distinct non-empty names, got {parameters!r}")
     _construct(task_cls)
+
+
+# ======================================================================================
+# strategies
+
+
+def synthetic_table(name: str, grid: Any, location: Any) -> Any:
+    """An ``ObservationTable`` on ``grid`` whose one fingertip always touches, at
+    ``location(offsets)`` ((N, 3) offsets -> (N, 3) contact points), normal +z; the guarded
+    move never stops early. A constant ``location`` makes an uninformative WRT."""
+    from manipcli.tactile.table import ObservationTable
+
+    N = grid.size
+    offsets = grid.centres().reshape(-1, 3)
+    points = np.asarray(location(offsets), dtype=np.float32).reshape(*grid.shape, 1, 3)
+    normals = np.zeros_like(points)
+    normals[..., 2] = 1.0
+    return ObservationTable(
+        wrt=name,
+        grid=grid,
+        input_hash="synthetic",
+        path_u=np.array([0.0, 1.0]),
+        first_contact_u=np.full(grid.shape, np.inf, np.float32),
+        depth_profile=np.zeros((*grid.shape, 2), np.float32),
+        sensor_touch=np.ones((*grid.shape, 1), bool),
+        sensor_points=points,
+        sensor_normals=normals,
+        finger_depth=np.zeros((*grid.shape, 1), np.float32),
+        sensors=("tip",),
+        info={"cells": N},
+    )
+
+
+def synthetic_wrt(name: str, kind: str, cost: float = 1.0, rotate: float = 0.0) -> Any:
+    """A ``WRT`` with one waypoint (its geometry is never used without a simulator)."""
+    from manipcli.tactile.wrt import WRT
+
+    return WRT(
+        name=name,
+        kind=kind,
+        T_world_home=np.eye(4),
+        waypoints=np.eye(4)[None],
+        preshape={},
+        cost=cost,
+        rotate=rotate,
+    )
+
+
+def strategy_context(
+    locations: dict[str, Any] | None = None,
+    sigma: tuple[float, float, float] = (0.02, 0.02, 0.2),
+    goal_region: tuple[float, float, float] = (0.01, 0.01, 0.3),
+    delta: float = 0.1,
+    max_actions: int = 10,
+) -> tuple[Any, Any]:
+    """A small decision problem without a simulator: (DecisionContext, initial Belief).
+
+    A 9×9×5 grid (1 cm, 1 cm, 0.2 rad; C1); WRTs by name -> contact location function
+    (``synthetic_table``), the first one named "goal" is the goal WRT. Default: "goal"
+    (the contact tells the orientation), "info-xy" (it tells the position) and "info-none"
+    (always the same contact). The reduced observation space is built on the belief.
+    """
+    from manipcli.grasps.database import GoalRegion
+    from manipcli.tactile.belief import BeliefParams, initial_belief
+    from manipcli.tactile.decision import DecisionContext
+    from manipcli.tactile.grid import GridSpec
+    from manipcli.tactile.observation_space import build
+
+    if locations is None:
+        locations = {
+            "goal": lambda e: np.stack([0 * e[:, 0], 0 * e[:, 0], 0.05 * e[:, 2]], -1),
+            "info-xy": lambda e: np.stack([e[:, 0], e[:, 1], 0 * e[:, 0]], -1),
+            "info-none": lambda e: np.zeros_like(e),
+        }
+    grid = GridSpec.from_extent((0.04, 0.04, 0.4), (9, 9, 5), symmetry_order=1)
+    wrts = {n: synthetic_wrt(n, "goal" if n == "goal" else "info") for n in locations}
+    tables = {n: synthetic_table(n, grid, f) for n, f in locations.items()}
+    belief = initial_belief(grid, np.array([0.5, 0.0, 0.0]), sigma)
+    ctx = DecisionContext(
+        wrts=wrts,
+        tables=tables,
+        sdf=None,
+        params=BeliefParams(),
+        goal_region=GoalRegion(*goal_region, theta_period=grid.theta_period),
+        delta=delta,
+        max_actions=max_actions,
+        space=build(tables, belief, sigma=sigma),
+    )
+    return ctx, belief
+
+
+def check_strategy(strategy_cls: type) -> None:
+    """Check a decision procedure on a small synthetic problem (no simulator).
+
+    Declarations as every plugin; ``choose`` returns a ``Decision`` whose action is a WRT
+    of the context or ``GRASP``, with finite ``seconds``, a finite or None ``value`` and
+    JSON-ready ``info``; the same call twice gives the same decision; the belief and the
+    history are left unchanged; ``GRASP`` when the risk is below δ and when
+    ``max_actions`` actions have run.
+    """
+    import json
+    import math
+
+    from manipcli.tactile.belief import initial_belief, risk
+    from manipcli.tactile.decision import GRASP, Decision, Strategy
+
+    _check_class(strategy_cls, Strategy)
+    strategy = _construct(strategy_cls)
+    ctx, belief = strategy_context()
+    if risk(belief, ctx.goal_region) < ctx.delta:  # pragma: no cover - the problem's design
+        raise AssertionError("check_strategy's initial belief must have risk >= delta")
+    p0 = belief.p.copy()
+    history: list[str] = []
+    d = strategy.choose(belief, history, ctx)
+    if not isinstance(d, Decision):
+        raise _fail(strategy_cls, f"choose() must return a Decision, not {type(d).__name__}")
+    if d.action != GRASP and d.action not in ctx.wrts:
+        raise _fail(strategy_cls, f"choose() returned {d.action!r}: not a WRT of the context")
+    if not (isinstance(d.seconds, float) and math.isfinite(d.seconds) and d.seconds >= 0):
+        raise _fail(strategy_cls, f"Decision.seconds must be a finite float >= 0: {d.seconds!r}")
+    if d.value is not None and not math.isfinite(d.value):
+        raise _fail(strategy_cls, f"Decision.value must be finite or None: {d.value!r}")
+    try:
+        json.dumps(d.info)
+    except (TypeError, ValueError) as exc:
+        raise _fail(strategy_cls, f"Decision.info must be JSON-ready ({exc})") from None
+    again = strategy.choose(belief, history, ctx)
+    if (again.action, again.value) != (d.action, d.value):
+        raise _fail(
+            strategy_cls,
+            f"choose() is not deterministic: {d.action!r} ({d.value}) then "
+            f"{again.action!r} ({again.value})",
+        )
+    if not np.array_equal(belief.p, p0) or history:
+        raise _fail(strategy_cls, "choose() must not modify the belief or the history")
+    sure = initial_belief(belief.grid, belief.origin, (1e-4, 1e-4, 1e-4))
+    if strategy.choose(sure, [], ctx).action != GRASP:
+        raise _fail(strategy_cls, "choose() must return GRASP when the risk is below delta")
+    full = [ctx.goal] * ctx.max_actions
+    if strategy.choose(belief, full, ctx).action != GRASP:
+        raise _fail(strategy_cls, "choose() must return GRASP after max_actions actions")
