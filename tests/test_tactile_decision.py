@@ -1,0 +1,196 @@
+"""Decision procedures, the reduced observation space and the fast lookahead (no simulator).
+
+Problems are built by ``manipcli.testing_plugins.strategy_context``: a 9×9×5 grid and
+synthetic observation tables whose one contact's location is a chosen function of the
+offset (of x-y: an informative WRT; constant: an uninformative one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from manipcli import plugins
+from manipcli.tactile.belief import Belief, initial_belief, risk
+from manipcli.tactile.decision import GRASP
+from manipcli.tactile.lookahead import Lookahead, MapGeometry, SparseBelief
+from manipcli.tactile.observation_space import ClusterParams, reference_sigmas
+from manipcli.testing import check_strategy
+from manipcli.testing_plugins import strategy_context
+
+NAMES = ["open-loop", "rrg-goal", "rrg-info", "rrg-info-entropy"]
+
+
+def strategy(name, **config):
+    cls = plugins.plugin_class("strategies", name)
+    return cls(cls.Config(**config))
+
+
+def _const(e):
+    return np.zeros_like(e)
+
+
+def _xy(e):
+    return np.stack([e[:, 0], e[:, 1], 0 * e[:, 0]], -1)
+
+
+def _theta(e):
+    return np.stack([0 * e[:, 0], 0 * e[:, 0], 0.1 * e[:, 2]], -1)  # 2 cm per θ cell
+
+
+def engine(ctx, belief, **kw):
+    return Lookahead(belief.grid, ctx.space, ctx.goal_region, ctx.delta, ctx.costs, ctx.goal, **kw)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_builtin_strategies_conform(name):
+    check_strategy(plugins.plugin_class("strategies", name))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_grasp_when_risk_below_delta_and_after_max_actions(name):
+    ctx, belief = strategy_context(max_actions=3)
+    s = strategy(name)
+    sure = initial_belief(belief.grid, belief.origin, (1e-4, 1e-4, 1e-4))
+    assert risk(sure, ctx.goal_region) < ctx.delta
+    d = s.choose(sure, [], ctx)
+    assert d.action == GRASP and d.info["reason"] == "risk"
+    d = s.choose(belief, ["info-xy", "goal", "info-none"], ctx)
+    assert d.action == GRASP and d.info["reason"] == "max_actions"
+
+
+def test_open_loop_grasps_at_once():
+    ctx, belief = strategy_context()
+    assert risk(belief, ctx.goal_region) > ctx.delta
+    assert strategy("open-loop").choose(belief, [], ctx).action == GRASP
+
+
+def test_rrg_goal_picks_the_goal_until_the_risk_is_low():
+    ctx, belief = strategy_context(max_actions=5)
+    s = strategy("rrg-goal")
+    rng = np.random.default_rng(3)
+    for n in range(5):
+        p = belief.p * rng.uniform(0.5, 1.5, belief.p.shape)  # other diffuse beliefs
+        b = belief.with_p(p)
+        assert risk(b, ctx.goal_region) >= ctx.delta
+        assert s.choose(b, ["info-xy"] * n, ctx).action == ctx.goal
+
+
+def test_cluster_masses_sum_to_at_most_one_and_kept_mass_exceeds_half():
+    ctx, belief = strategy_context()
+    la = engine(ctx, belief, max_branches=100)
+    root = SparseBelief.from_belief(belief, 0.0)
+    for action in la.actions:
+        _, masses = la.cluster_masses(root, action)
+        assert masses.min() >= 0 and masses.sum() <= 1 + 1e-9
+        kept = sum(w for w, _ in la.branches(root, action))
+        assert kept >= min(0.5, masses.sum()) - 1e-12
+        # every successor is a normalised belief on the kept cells of its cluster
+        for _, child in la.branches(root, action):
+            assert abs(child.p.sum() - 1) < 1e-9 and np.isin(child.cells, root.cells).all()
+
+
+def test_clusters_hold_close_observations_and_rare_ones_are_pruned():
+    def corner(e):  # one distinct observation at a single extreme offset
+        out = np.zeros_like(e)
+        far = (e[:, 0] > 0.035) & (e[:, 1] > 0.035) & (e[:, 2] > 0.35)
+        out[far] = (0.2, 0.2, 0.0)
+        return out
+
+    ctx, belief = strategy_context({"goal": _xy, "info-rare": corner})
+    params = ClusterParams()
+    space = ctx.space["goal"]
+    points = ctx.tables["goal"].sensor_points.reshape(-1, 3)
+    for c, rep in enumerate(space.representative):
+        members = np.flatnonzero(space.labels == c)
+        assert np.linalg.norm(points[members] - points[rep], axis=1).max() <= params.position_tol
+    rare = ctx.space["info-rare"]
+    grid = ctx.tables["info-rare"].grid
+    far = np.flatnonzero(corner(grid.centres().reshape(-1, 3))[:, 0] > 0)
+    assert len(far) == 1 and rare.labels[far[0]] == -1  # < 0.1 % under every level
+    assert (rare.labels >= 0).sum() == grid.size - 1
+    levels = reference_sigmas((0.02, 0.02, 0.2), grid)
+    assert levels[1] == pytest.approx((0.004, 0.004, 0.04)) and len(levels) == 3
+
+
+def test_fast_risk_matches_the_belief_risk():
+    ctx, belief = strategy_context()
+    rng = np.random.default_rng(7)
+    geometry = MapGeometry(belief.grid, belief.grid, ctx.goal_region)
+    for _ in range(10):
+        p = rng.random(belief.grid.shape) ** 8  # peaked somewhere random
+        b = Belief(belief.grid, belief.origin, p / p.sum())
+        fast = geometry.risk(SparseBelief.from_belief(b, 0.0))
+        assert fast == pytest.approx(risk(b, ctx.goal_region), abs=1e-12)
+
+
+def test_rrg_info_picks_the_informative_wrt():
+    locations = {"goal": _const, "info-none": _const, "info-xy": _xy}
+    ctx, belief = strategy_context(locations, sigma=(0.02, 0.02, 1e-4))
+    prior = risk(belief, ctx.goal_region)
+    for depth in (1, 2):
+        d = strategy("rrg-info", depth=depth).choose(belief, [], ctx)
+        assert d.action == "info-xy", d.info
+        assert d.info["values"]["info-xy"] < d.info["values"]["info-none"]
+    la = engine(ctx, belief)
+    assert la.expected_leaf(belief, "info-xy") < prior - 0.1
+    assert la.expected_leaf(belief, "info-none") == pytest.approx(prior, abs=2e-3)
+
+
+def test_entropy_variant_prefers_the_entropy_reducing_wrt():
+    # θ does not matter to the goal (tolerance ±π): only entropy sees what info-t tells
+    locations = {"goal": _const, "info-none": _const, "info-t": _theta}
+    ctx, belief = strategy_context(locations, sigma=(0.02, 0.02, 0.3), goal_region=(0.01, 0.01, 4))
+    d = strategy("rrg-info-entropy").choose(belief, [], ctx)
+    assert d.action == "info-t", d.info
+    la = engine(ctx, belief)
+    assert la.expected_leaf(belief, "info-t", "entropy") < belief.entropy() - 0.5
+
+
+def test_decisions_are_deterministic():
+    decisions = []
+    for _ in range(2):
+        ctx, belief = strategy_context()
+        d = strategy("rrg-info", depth=2).choose(belief, [], ctx)
+        decisions.append((d.action, d.value, d.info))
+    assert decisions[0] == decisions[1]
+
+
+def test_space_is_built_from_the_first_belief_when_the_context_has_none():
+    ctx, belief = strategy_context()
+    d0 = strategy("rrg-info").choose(belief, [], ctx)
+    ctx, belief = strategy_context()
+    ctx.space = {}
+    d1 = strategy("rrg-info").choose(belief, [], ctx)
+    assert "space" in ctx.cache and (d1.action, d1.value) == (d0.action, d0.value)
+
+
+def test_reorientation_moves_mass_by_its_modes():
+    ctx, belief = strategy_context({"goal": _xy, "reorient": _const})
+    ctx.wrts["reorient"] = type(ctx.wrts["goal"])(
+        name="reorient",
+        kind="reorient",
+        T_world_home=np.eye(4),
+        waypoints=np.eye(4)[None],
+        preshape={},
+        rotate=0.4,
+    )
+    la = engine(ctx, belief, kinds={"reorient": "reorient"}, rotate={"reorient": 0.4})
+    sure = SparseBelief.from_belief(initial_belief(belief.grid, belief.origin, (1e-4,) * 3))
+    ((w, child),) = la.branches(sure, "reorient")
+    # failed (stays, θ index -2 after recentring by 0.4 rad), exact (stays), in between
+    ks = child.cells % belief.grid.n[2]
+    mass = {int(k): float(child.p[ks == k].sum()) for k in np.unique(ks)}
+    assert mass == pytest.approx({0: 0.2, 1: 0.2, 2: 0.6})
+    assert w == pytest.approx(1.0)
+
+
+def test_config_rejects_bad_depths():
+    cls = plugins.plugin_class("strategies", "rrg-info")
+    with pytest.raises(ValidationError):
+        cls.Config(depth=0)
+    assert plugins.plugin_class("strategies", "rrg-info-entropy").Config().leaf == "entropy"
+    assert math.isfinite(strategy("rrg-info").config.cell_tol)
