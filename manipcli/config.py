@@ -163,6 +163,26 @@ class WRTConfig(Section):
     lift: float = Field(0.10, gt=0, description="Lift after the goal grasp (success test, m).")
 
 
+class SimulateTactileConfig(Section):
+    """How ``manip simulate-tactile`` runs its episodes (tactile system, paper section 5)."""
+
+    strategy: str = Field("rrg-info", description="Decision procedure (a strategies plugin).")
+    depth: int = Field(1, ge=1, le=4, description="Lookahead depth of rrg-info strategies.")
+    uncertainty: str = Field(
+        "high", description="Initial uncertainty: low, high, or σx,σy,σθ (m, m, rad)."
+    )
+    trials: int = Field(100, ge=1, description="Episodes to simulate.")
+    target_success: float = Field(
+        0.9, gt=0, lt=1, description="Target success rate; the risk threshold δ is 1 - it."
+    )
+    max_actions: int = Field(10, ge=0, description="WRTs before the goal grasp is forced.")
+    guard: Literal["any", "sensors"] = Field(
+        "sensors", description="What stops a guarded move: any hand contact or a sensed one."
+    )
+    speed: float = Field(0.1, gt=0, description="Speed of guarded moves (m/s).")
+    snapshots: bool = Field(True, description="Record a belief snapshot after every step.")
+
+
 class TactileConfig(Section):
     tables_dir: Path = Field(
         Path("wrt"), description="Where precompute-wrt writes <object>/<hand>/wrts.toml and tables."
@@ -175,6 +195,7 @@ class TactileConfig(Section):
         description="Half-ranges x, y, θ (m, m, rad) of the offset grid (±3σ of high uncertainty).",
     )
     wrt: WRTConfig = WRTConfig()
+    simulate: SimulateTactileConfig = SimulateTactileConfig()
 
 
 class ManipConfig(Section):

@@ -105,6 +105,31 @@ def load(kind: str, name: str, resolved: ResolvedConfig | None = None, **kwargs:
     return cls(config, **kwargs)
 
 
+def class_for(kind: str, name: str, target: str | None = None) -> type:
+    """Plugin class ``name`` of ``kind``, or, when no entry point has that name, the class
+    at ``target`` ("module:QualName"): how a worker process finds a plugin that the parent
+    registered at run time (a test's, say) and that has no entry point."""
+    import importlib
+
+    from manipcli.errors import BadInput
+
+    try:
+        return plugin_class(kind, name)
+    except BadInput:
+        if not target:
+            raise
+        module, _, qualname = target.partition(":")
+        obj: Any = importlib.import_module(module)
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+        return obj
+
+
+def target_of(cls: type) -> str:
+    """The "module:QualName" of a class, for ``class_for``."""
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
 def versions() -> dict[str, str]:
     """Distribution name → version of every distribution that provides a plugin."""
     return {info.distribution: info.version for info in installed() if info.version != "-"}

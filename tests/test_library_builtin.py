@@ -49,6 +49,20 @@ def test_only_the_documented_objects_lack_parallel_jaw_grasps(resolved):
     assert lacking == WITHOUT_PARALLEL_JAW
 
 
+# the tactile paper's ten objects (objects/README.md): each needs a Barrett goal grasp so that
+# precompute-wrt and simulate-tactile accept it
+TACTILE = {"box", "can", "cup", "teacup", "drill", "pitcher", "cooler", "bottle", "bowl", "mug"}
+
+
+def test_every_tactile_object_has_a_verified_barrett_goal_grasp(resolved):
+    lacking = {
+        n
+        for n in TACTILE
+        if not any(g.verified for g in load_database(find_grasps(n, resolved)).for_hand("barrett"))
+    }
+    assert lacking == set()
+
+
 @pytest.mark.parametrize("name", SPECS)
 def test_grasps_were_recorded_for_this_model(resolved, name):
     path = find_grasps(name, resolved)

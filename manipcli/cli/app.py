@@ -25,6 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.precompute_wrt",
         "Generate an object's WRTs and precompute their observation tables.",
     ),
+    "simulate-tactile": (
+        "manipcli.cli.simulate_tactile",
+        "Simulate tactile grasping episodes of a strategy under pose uncertainty.",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",

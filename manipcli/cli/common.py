@@ -95,10 +95,25 @@ class Invocation:
         return make_executor(self.resolved)
 
     def run_trials(
-        self, fn: Callable, payloads: list, *, description: str, schema: str = "manip.Trial"
+        self,
+        fn: Callable,
+        payloads: list,
+        *,
+        description: str,
+        schema: str = "manip.Trial",
+        before_write: Callable[[int, dict], None] | None = None,
     ) -> list[dict]:
-        """Run ``fn`` over ``payloads`` through the executor, streaming records into the run."""
+        """Run ``fn`` over ``payloads`` through the executor, streaming records into the run.
+
+        ``before_write(index, record)`` runs on each record as it arrives, before it is
+        written: it may take parts out of it (messages for other channels, say).
+        """
         from manipcli.executors.run import run_trials
+
+        def on_result(i: int, rec: dict) -> None:
+            if before_write is not None:
+                before_write(i, rec)
+            self.writer.trial(i, rec, schema)
 
         with self.executor() as executor:
             return run_trials(
@@ -106,7 +121,7 @@ class Invocation:
                 payloads,
                 seed=self.seed,
                 executor=executor,
-                on_result=lambda i, rec: self.writer.trial(i, rec, schema),
+                on_result=on_result,
                 progress=not self.quiet and not self.json_mode,
                 description=description,
             )

@@ -1,7 +1,5 @@
 """``manip precompute-wrt OBJECT --hand HAND``: WRTs and their observation tables Ω(w, e)."""
 
-from pathlib import Path
-
 import typer
 
 from manipcli.cli.common import Invocation, command
@@ -45,6 +43,29 @@ def parse_extent(text: str) -> tuple[float, float, float]:
     return v  # type: ignore[return-value]
 
 
+def tactile_inputs(inv: Invocation, obj: str, hand: str):
+    """The object model, the hand (with a geometry model) and the grasp database, recorded
+    as the invocation's inputs; ``BadInput`` for an unknown object or a hand without one."""
+    from manipcli import library, plugins
+    from manipcli.errors import BadInput
+    from manipcli.grasps.database import load_database
+
+    model = library.find_object(obj, inv.resolved)
+    inv.input(model.root / "model.toml", "object model")
+    hand_obj = plugins.load("hands", hand, inv.resolved)
+    missing = [a for a in GEOMETRY if not hasattr(hand_obj, a)]
+    if missing:
+        raise BadInput(
+            f"hand '{hand}' has no geometry model ({', '.join(missing)} missing)",
+            "use a hand that provides one, such as --hand barrett",
+        )
+    db_path = library.find_grasps(obj, inv.resolved)
+    database = load_database(db_path) if db_path else None
+    if db_path:
+        inv.input(db_path, "grasp database")
+    return model, hand_obj, database
+
+
 @command(
     app,
     "precompute-wrt",
@@ -63,38 +84,15 @@ def precompute_wrt(
     ),
     force: bool = typer.Option(False, "--force", help="Recompute tables even when current."),
 ) -> dict:
-    from manipcli import library, plugins
-    from manipcli.errors import BadInput
-    from manipcli.grasps.database import load_database
-    from manipcli.tactile.precompute import precompute_all
-    from manipcli.tactile.wrt import WRTSet, generate_wrts, save_wrts
-
     cfg = inv.config.tactile
     n = parse_grid(grid or cfg.grid)
     half = parse_extent(extent) if extent else tuple(cfg.extent)
-    model = library.find_object(obj, inv.resolved)
-    inv.input(model.root / "model.toml", "object model")
-    hand_obj = plugins.load("hands", hand, inv.resolved)
-    missing = [a for a in GEOMETRY if not hasattr(hand_obj, a)]
-    if missing:
-        raise BadInput(
-            f"hand '{hand}' has no geometry model ({', '.join(missing)} missing)",
-            "use a hand that provides one, such as --hand barrett",
-        )
-    db_path = library.find_grasps(obj, inv.resolved)
-    database = load_database(db_path) if db_path else None
-    if db_path:
-        inv.input(db_path, "grasp database")
-    wrts = generate_wrts(model, hand_obj, database, cfg.wrt)
+    model, hand_obj, database = tactile_inputs(inv, obj, hand)
     from manipcli.tactile.grid import GridSpec
+    from manipcli.tactile.store import current_wrts, ensure_tables
 
     spec = GridSpec.from_extent(half, n, model.symmetry_order)
-
-    out_dir = Path(cfg.tables_dir) / obj / hand
-    wrt_file = save_wrts(
-        WRTSet(object=obj, object_hash=model.input_hash, hand=hand, wrts=wrts),
-        out_dir / "wrts.toml",
-    )
+    wrts, wrt_file = current_wrts(cfg.tables_dir, model, hand_obj, database, cfg.wrt)
     inv.artifact(wrt_file)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -113,7 +111,7 @@ def precompute_wrt(
         def progress(i: int, total: int, name: str) -> None:
             bar.update(task, completed=i, description=f"table {name}" if name else "done")
 
-        results = precompute_all(model, hand_obj, wrts, spec, out_dir, progress, force=force)
+        results = ensure_tables(cfg.tables_dir, model, hand_obj, wrts, spec, progress, force=force)
 
     rows = []
     for wrt, (name, seconds, path) in zip(wrts, results, strict=True):

@@ -21,12 +21,12 @@ process; the hand class is found by name through ``manipcli.plugins``.
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from manipcli import plugins
 from manipcli.config import RecordGraspConfig, SimConfig
 from manipcli.executors.trials import Trial
 from manipcli.transforms import inv
@@ -68,7 +68,7 @@ def verify_payload(
         "urdf_file": urdf_file,
         "hand": hand_cls.name,
         # lets a worker without the entry point (a test's registered hand) import it
-        "hand_target": f"{hand_cls.__module__}:{hand_cls.__qualname__}",
+        "hand_target": plugins.target_of(hand_cls),
         "hand_config": dict(hand_config),
         "sim": sim_config.model_dump(mode="json"),
         "record": record_config.model_dump(mode="json"),
@@ -86,19 +86,8 @@ def verify_payload(
 
 def _hand_class(payload: dict[str, Any]) -> type:
     from manipcli import plugins
-    from manipcli.errors import BadInput
 
-    try:
-        return plugins.plugin_class("hands", payload["hand"])
-    except BadInput:
-        target = payload.get("hand_target")
-        if not target:
-            raise
-        module, _, qualname = target.partition(":")
-        obj: Any = importlib.import_module(module)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-        return obj
+    return plugins.class_for("hands", payload["hand"], payload.get("hand_target"))
 
 
 def verify_grasp(trial: Trial) -> dict[str, Any]:

@@ -1,0 +1,311 @@
+"""One simulated tactile grasping trial: a trial function for the executors.
+
+``tactile_trial(trial)`` plays the tactile paper's experiment once (section 5):
+
+1. the true pose is drawn from the initial belief (a cell by its probability, then
+   uniformly inside the cell) with the trial's own generator, and the object is placed
+   there on the table; this is the only use of the truth before judging;
+2. the strategy runs its episode (``manipcli.tactile.episode.run_episode``): every WRT
+   executes in pybullet for the current MAP pose (guarded moves, fingers closing one by
+   one, the object free to be bumped), its observation comes from the contacts through
+   the sensor model, and the belief is updated with manip's models;
+3. the final goal grasp runs at the MAP pose and lifts; the trial succeeds when the grasp
+   was inside the goal region of the object's true pose at the moment of closing and the
+   object is still in the hand after lifting and holding.
+
+Failure reasons, in the order they are tested: ``"knocked over"`` (the object no longer
+stands as it rests: tilted by more than ``TILT_LIMIT``), ``"outside goal region"``,
+``"dropped"`` (the hand lifted but the object did not come along or fell).
+
+The payload is plain data (``trial_payload``) so the function runs in any worker; each
+process keeps the loaded tables and decision context of the last few set-ups.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from manipcli import plugins
+from manipcli.config import SimConfig
+from manipcli.executors.trials import Trial
+from manipcli.transforms import inv
+
+TILT_LIMIT = 0.35  # rad: tilted further than this the object counts as knocked over
+HOLD_SECONDS = 0.5
+LIFT_SPEED = 0.1  # m/s
+_CACHE: OrderedDict[str, Any] = OrderedDict()
+_CACHE_SIZE = 3
+
+
+def planar_of(T: np.ndarray) -> np.ndarray:
+    """(3,) the planar pose (x, y, θ) of a (4, 4) pose whose z axis is about vertical."""
+    T = np.asarray(T, dtype=float)
+    return np.array([T[0, 3], T[1, 3], float(np.arctan2(T[1, 0], T[0, 0]))])
+
+
+def tilt_of(T: np.ndarray) -> float:
+    """Angle (rad) between a pose's z axis and the vertical."""
+    return float(np.arccos(np.clip(np.asarray(T, dtype=float)[2, 2], -1.0, 1.0)))
+
+
+def sensor_fingers(hand: Any) -> dict[str, int]:
+    """Sensor name → index of the finger it sits on (palm sensors: none)."""
+    out = {}
+    for i, chain in enumerate(hand.finger_chains):
+        prefix = chain[0].split("_")[0] + "_"
+        for s in hand.sensors:
+            if s.link.startswith(prefix):
+                out[s.name] = i
+    return out
+
+
+def trial_payload(
+    *,
+    object_name: str,
+    object_root: Path | str,
+    hand_cls: type,
+    hand_config: dict[str, Any],
+    strategy_cls: type,
+    strategy_config: dict[str, Any],
+    wrt_file: Path | str,
+    tables: dict[str, Path | str],
+    grid: Any,
+    sigma: tuple[float, float, float],
+    goal_region: Any,
+    delta: float,
+    max_actions: int,
+    sim_config: SimConfig,
+    guard: str = "sensors",
+    speed: float = 0.1,
+    snapshots: bool = True,
+) -> dict[str, Any]:
+    """The picklable, JSON-ready payload of one ``tactile_trial``."""
+    return {
+        "object": object_name,
+        "object_root": str(object_root),
+        "hand": hand_cls.name,
+        "hand_target": plugins.target_of(hand_cls),
+        "hand_config": dict(hand_config),
+        "strategy": strategy_cls.name,
+        "strategy_target": plugins.target_of(strategy_cls),
+        "strategy_config": dict(strategy_config),
+        "wrt_file": str(wrt_file),
+        "tables": {k: str(v) for k, v in tables.items()},
+        "grid": {"n": list(grid.n), "step": list(grid.step), "period": grid.theta_period},
+        "sigma": [float(s) for s in sigma],
+        "goal_region": {
+            "x": goal_region.x,
+            "y": goal_region.y,
+            "theta": goal_region.theta,
+            "theta_period": goal_region.theta_period,
+        },
+        "delta": float(delta),
+        "max_actions": int(max_actions),
+        "sim": sim_config.model_dump(mode="json"),
+        "guard": guard,
+        "speed": float(speed),
+        "snapshots": bool(snapshots),
+    }
+
+
+def _setup(p: dict[str, Any]) -> dict[str, Any]:
+    """Model, hand, WRTs, tables and decision context of a payload (cached per process)."""
+    import json
+
+    key = json.dumps({k: p[k] for k in sorted(p) if k not in ("snapshots",)}, sort_keys=True)
+    if key in _CACHE:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    from manipcli.grasps.database import GoalRegion
+    from manipcli.objects.model import load_model
+    from manipcli.tactile.belief import BeliefParams, initial_belief
+    from manipcli.tactile.decision import DecisionContext
+    from manipcli.tactile.grid import GridSpec
+    from manipcli.tactile.likelihood import ObservationParams, sdf_sampler
+    from manipcli.tactile.observation_space import build as build_space
+    from manipcli.tactile.table import ObservationTable
+    from manipcli.tactile.wrt import load_wrts
+
+    model = load_model(Path(p["object_root"]), name=p["object"])
+    hand_cls = plugins.class_for("hands", p["hand"], p["hand_target"])
+    hand = hand_cls(hand_cls.Config.model_validate(p["hand_config"]))
+    strategy_cls = plugins.class_for("strategies", p["strategy"], p["strategy_target"])
+    strategy = strategy_cls(strategy_cls.Config.model_validate(p["strategy_config"]))
+    wrts = {w.name: w for w in load_wrts(p["wrt_file"]).wrts}
+    tables = {name: ObservationTable.load(path) for name, path in p["tables"].items()}
+    g = p["grid"]
+    grid = GridSpec(tuple(g["n"]), tuple(g["step"]), float(g["period"]))
+    belief0 = initial_belief(grid, (0.0, 0.0, 0.0), tuple(p["sigma"]))
+    params = BeliefParams(ObservationParams(sensor_finger=sensor_fingers(hand)))
+    goal_region = GoalRegion(**p["goal_region"])
+    sdf = sdf_sampler(model.sdf())
+    space = build_space(tables, belief0, sigma=tuple(p["sigma"]))
+    ctx = DecisionContext(
+        wrts=wrts,
+        tables=tables,
+        sdf=sdf,
+        params=params,
+        goal_region=goal_region,
+        delta=float(p["delta"]),
+        max_actions=int(p["max_actions"]),
+        costs={name: float(w.cost) for name, w in wrts.items()},
+        space=space,
+    )
+    out = {
+        "model": model,
+        "hand": hand,
+        "strategy": strategy,
+        "ctx": ctx,
+        "belief0": belief0,
+        "sim": SimConfig.model_validate(p["sim"]),
+    }
+    _CACHE[key] = out
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return out
+
+
+def draw_true_offset(belief: Any, rng: np.random.Generator) -> np.ndarray:
+    """(3,) a pose offset drawn from the belief: a cell by its mass, uniform inside it."""
+    flat = belief.p.reshape(-1)
+    cell = int(rng.choice(flat.size, p=flat / flat.sum()))
+    idx = np.array(np.unravel_index(cell, belief.p.shape))
+    jitter = rng.uniform(-0.5, 0.5, size=3) * np.asarray(belief.grid.step, dtype=float)
+    return belief.grid.offset_of(idx) + jitter
+
+
+def _lift_and_hold(world: Any, hand: Any, state: Any, lift: float) -> None:
+    from manipcli.sim.hand_motion import move_linear
+
+    hand.close(world, state)  # squeeze with the grasp torque
+    world.step(world.steps_for(0.3))
+    T = hand.pose(world, state)
+    up = T.copy()
+    up[2, 3] += lift
+    move_linear(world, hand, state, up, speed=LIFT_SPEED, settle_steps=world.steps_for(0.05))
+    world.step(world.steps_for(HOLD_SECONDS))
+
+
+def tactile_trial(trial: Trial) -> dict[str, Any]:
+    """Simulate one episode; the JSON-ready record (``success``, ``failure``, steps…).
+
+    The record's ``_scenes`` holds the belief snapshots (``foxglove.SceneUpdate``) for
+    the caller to write on its own channel; it is not part of the trial record.
+    """
+    from manipcli.sim.tactile import execute_wrt
+    from manipcli.sim.world import World
+    from manipcli.tactile.episode import run_episode
+    from manipcli.tactile.grid import compose
+    from manipcli.tactile.viz import belief_scene
+    from manipcli.transforms import T_planar
+
+    wall = time.perf_counter()
+    p = trial.payload
+    s = _setup(p)
+    hand, ctx, model = s["hand"], s["ctx"], s["model"]
+    rng = trial.rng()
+    belief0 = s["belief0"]
+    offset = draw_true_offset(belief0, rng)
+    true_pose = compose(belief0.origin, offset)
+    T_world_true = T_planar(*true_pose)
+    scenes: list[dict] = []
+    judged: dict[str, Any] = {}
+
+    with World(s["sim"]) as world:
+        world.add_plane()
+        body = world.load_object(model, T_world_true)  # the truth: only to place it
+        world.step(world.steps_for(0.2))  # let it settle on the table
+        goal = ctx.wrts[ctx.goal]
+        state = hand.spawn(world, goal.T_world_home)
+
+        def execute(wrt: Any, T_est: np.ndarray):
+            return execute_wrt(
+                world,
+                hand,
+                state,
+                wrt,
+                T_est,
+                body,
+                rng,
+                speed=p["speed"],
+                only_object=True,
+                guard=p["guard"],
+            )
+
+        def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
+            execute(wrt, T_est)  # approach and close, guarded, as every WRT
+            T_at_grasp = world.body_pose(body)  # judging only
+            e = planar_of(inv(T_est) @ T_at_grasp)
+            _lift_and_hold(world, hand, state, wrt.lift or 0.1)
+            T_after = world.body_pose(body)
+            rise = float(T_after[2, 3] - T_at_grasp[2, 3])
+            lift = wrt.lift or 0.1
+            touching = bool(world.contacts(state.body, body))
+            return {
+                "error": e,
+                "inside": bool(ctx.goal_region.contains(*e)),
+                "tilt": tilt_of(T_at_grasp),
+                "held": touching and rise > 0.5 * lift,
+                "rise": rise,
+                "true_pose_at_grasp": planar_of(T_at_grasp),
+            }
+
+        def reachable(wrt: Any, T_est: np.ndarray) -> bool:
+            check = getattr(hand, "reachable", None)
+            return True if check is None else all(check(T) for T in wrt.world_path(T_est)[1:])
+
+        def snapshot(step: int, belief: Any) -> None:
+            if p["snapshots"]:
+                T_now = world.body_pose(body)
+                scenes.append(
+                    belief_scene(
+                        belief,
+                        f"trial-{trial.index}",
+                        ns=int(world.time * 1e9),
+                        true_pose=planar_of(T_now),
+                        metadata={"trial": str(trial.index), "step": str(step)},
+                    )
+                )
+
+        episode, belief = run_episode(
+            s["strategy"], belief0, ctx, execute, grasp, reachable=reachable, on_belief=snapshot
+        )
+        judged = episode.grasp_result
+        sim_seconds = world.time
+
+    if judged["tilt"] > TILT_LIMIT:
+        failure = "knocked over"
+    elif not judged["inside"]:
+        failure = "outside goal region"
+    elif not judged["held"]:
+        failure = "dropped"
+    else:
+        failure = None
+    return {
+        "object": p["object"],
+        "strategy": p["strategy"],
+        "strategy_config": p["strategy_config"],
+        "sigma": p["sigma"],
+        "true_offset": [float(v) for v in offset],
+        "true_pose": [float(v) for v in true_pose],
+        "success": failure is None,
+        "failure": failure,
+        "actions": episode.actions,
+        "stop": episode.stop,
+        "initial_risk": float(episode.initial_risk),
+        "final_risk": float(episode.final_risk),
+        "selection_ms": [round(v, 3) for v in episode.selections_ms],
+        "grasp_pose": [float(v) for v in episode.grasp_pose],
+        "grasp_error": [float(v) for v in judged["error"]],
+        "lift_rise": round(judged["rise"], 5),
+        "unreachable_goal_skips": episode.infeasible_goal_skips,
+        "steps": [st.to_dict() for st in episode.steps],
+        "sim_seconds": round(sim_seconds, 4),
+        "wall_seconds": round(time.perf_counter() - wall, 4),
+        "_scenes": scenes,
+    }

@@ -1,0 +1,148 @@
+"""The episode loop (choose, execute at the MAP pose, update, grasp), without a simulator.
+
+Strategies, WRTs, tables and observations are stand-ins; the belief update is manip's.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from manipcli.grasps.database import GoalRegion
+from manipcli.tactile.belief import initial_belief
+from manipcli.tactile.decision import GRASP, Decision, DecisionContext, Strategy
+from manipcli.tactile.episode import STOP_MAX_ACTIONS, run_episode
+from manipcli.tactile.grid import GridSpec
+from manipcli.transforms import T_planar
+
+GRID = GridSpec((9, 9, 7), (0.01, 0.01, 0.05), 2 * np.pi)
+REGION = GoalRegion(0.01, 0.01, 0.15, 2 * np.pi)
+
+
+def _wrt(name, kind, rotate=0.0):
+    return SimpleNamespace(name=name, kind=kind, rotate=rotate, cost=1.0)
+
+
+def _table(name):
+    k = 5
+    return SimpleNamespace(
+        wrt=name,
+        grid=GRID,
+        path_u=np.linspace(0.0, 2.0, k),
+        depth_profile=np.zeros((*GRID.shape, k), np.float32),
+        finger_depth=np.zeros((*GRID.shape, 3), np.float32),
+    )
+
+
+WRTS = {
+    "goal": _wrt("goal", "goal"),
+    "info-0": _wrt("info-0", "info"),
+    "reorient+1.57": _wrt("reorient+1.57", "reorient", rotate=1.57),
+}
+
+
+def _ctx(max_actions=3, delta=0.1):
+    return DecisionContext(
+        wrts=WRTS,
+        tables={n: _table(n) for n in WRTS},
+        sdf=None,
+        params=None,
+        goal_region=REGION,
+        delta=delta,
+        max_actions=max_actions,
+    )
+
+
+class Always(Strategy):
+    """Chooses the same action every time (a test double, not a real strategy)."""
+
+    name = "always"
+
+    def __init__(self, action):
+        super().__init__()
+        self.action = action
+
+    def choose(self, belief, history, ctx):
+        return Decision(self.action, 0.5, 0.0, {})
+
+
+def _no_contact(wrt, T_est):
+    """An observation in which the move completed without touching anything."""
+    return SimpleNamespace(
+        wrt=wrt.name,
+        T_world_obj_est=np.asarray(T_est),
+        stop_u=2.0,
+        arm_contact=False,
+        T_world_hand=np.eye(4),
+        joints=np.zeros(7),
+        contacts=(),
+        touched=lambda: set(),
+    )
+
+
+def _belief():
+    return initial_belief(GRID, (0.3, -0.1, 0.2), (0.01, 0.01, 0.1))
+
+
+def test_grasp_at_once_executes_nothing_and_grasps_at_the_map_pose():
+    calls, grasps = [], []
+    b = _belief()
+    episode, out = run_episode(
+        Always(GRASP),
+        b,
+        _ctx(),
+        lambda w, T: calls.append(w.name),
+        lambda w, T: grasps.append((w.name, T)) or "judged",
+    )
+    assert calls == [] and len(grasps) == 1
+    name, T = grasps[0]
+    assert name == "goal"
+    np.testing.assert_allclose(T, T_planar(*b.map_pose()))
+    assert episode.actions == 1 and episode.grasp_result == "judged"
+    assert out is b
+
+
+def test_after_max_actions_the_goal_grasp_runs_whatever_the_strategy_wants():
+    poses = []
+
+    def execute(wrt, T):
+        poses.append(T)
+        return _no_contact(wrt, T)
+
+    seen = []
+    episode, _ = run_episode(
+        Always("info-0"),
+        _belief(),
+        _ctx(max_actions=3),
+        execute,
+        lambda w, T: None,
+        on_belief=lambda i, b: seen.append(i),
+    )
+    assert len(poses) == 3 and episode.stop == STOP_MAX_ACTIONS
+    assert [s.action for s in episode.steps] == ["info-0"] * 3
+    assert seen == [0, 1, 2, 3]  # the initial belief, then one per step
+    assert episode.actions == 4  # three touches and the grasp
+    assert all(np.isfinite(s.risk_after) for s in episode.steps)
+
+
+def test_an_unreachable_goal_is_replaced_by_the_reorientation():
+    state = {"reoriented": False}
+
+    def execute(wrt, T):
+        if wrt.kind == "reorient":
+            state["reoriented"] = True
+        return _no_contact(wrt, T)
+
+    def reachable(wrt, T):
+        return state["reoriented"]
+
+    episode, belief = run_episode(
+        Always(GRASP), _belief(), _ctx(), execute, lambda w, T: "done", reachable=reachable
+    )
+    assert [s.action for s in episode.steps] == ["reorient+1.57"]
+    assert episode.steps[0].forced and episode.infeasible_goal_skips == 1
+    # the reorientation recentres the belief on where it turned the object
+    assert belief.origin[2] != pytest.approx(_belief().origin[2])
+    assert episode.grasp_result == "done"
