@@ -376,6 +376,7 @@ def execute_wrt(
     noise: bool = True,
     only_object: bool = False,
     guard: str = "any",
+    before_close: Callable[[], None] | None = None,
 ) -> Observation:
     """Run ``wrt`` for the estimated object pose ``T_world_obj_est`` (4, 4); its observation.
 
@@ -393,6 +394,9 @@ def execute_wrt(
 
     ``obj_body`` is only used with ``only_object`` (sense and stop on that body alone);
     the object's pose is never read. Readings always come from the sensors only.
+    ``before_close()`` is called when the hand has stopped, before the fingers close (a
+    judge's hook: the caller may look at the world there; nothing it does enters the
+    observation).
     """
     path = np.asarray(wrt.world_path(np.asarray(T_world_obj_est, dtype=float)), dtype=float)
     _go_home(world, hand, state, path[0], dict(wrt.preshape))
@@ -422,6 +426,8 @@ def execute_wrt(
         hand.move_to(world, state, hand.pose(world, state))  # hold where the contact was felt
     _wait(world, 0.05)
     T_world_hand = hand.pose(world, state)
+    if before_close is not None:
+        before_close()
     if wrt.close:
         close_fingers_guarded(world, hand, state, guard=guard, only_body=only)
     contacts = read_sensors(world, hand, state, obj_body, rng, noise=noise, only_object=only_object)

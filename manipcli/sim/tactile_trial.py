@@ -14,8 +14,11 @@
    object is still in the hand after lifting and holding.
 
 Failure reasons, in the order they are tested: ``"knocked over"`` (the object no longer
-stands as it rests: tilted by more than ``TILT_LIMIT``), ``"outside goal region"``,
-``"dropped"`` (the hand lifted but the object did not come along or fell).
+stands as it rests: tilted by more than ``TILT_LIMIT``), ``"stopped short"`` (a contact
+stopped the goal WRT's guarded move before the grasp pose), ``"outside goal region"`` (the
+object's pose error as the grasp met it: the goal grasp against where the hand stopped,
+relative to the object's true pose as the fingers start closing), ``"dropped"`` (the hand
+lifted but the object did not come along or fell).
 
 The payload is plain data (``trial_payload``) so the function runs in any worker; each
 process keeps the loaded tables and decision context of the last few set-ups.
@@ -36,6 +39,7 @@ from manipcli.executors.trials import Trial
 from manipcli.transforms import inv
 
 TILT_LIMIT = 0.35  # rad: tilted further than this the object counts as knocked over
+SHORT_U = 0.05  # path parameter: a goal grasp stopped earlier than this never reached the grasp
 HOLD_SECONDS = 0.5
 LIFT_SPEED = 0.1  # m/s
 _CACHE: OrderedDict[str, Any] = OrderedDict()
@@ -238,21 +242,40 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
             )
 
         def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
-            execute(wrt, T_est)  # approach and close, guarded, as every WRT
-            T_at_grasp = world.body_pose(body)  # judging only
-            e = planar_of(inv(T_est) @ T_at_grasp)
-            _lift_and_hold(world, hand, state, wrt.lift or 0.1)
-            T_after = world.body_pose(body)
-            rise = float(T_after[2, 3] - T_at_grasp[2, 3])
+            arrived: dict[str, np.ndarray] = {}
+
+            def look() -> None:  # judging only: where the object is as the fingers close
+                arrived["T"] = world.body_pose(body)
+
+            obs = execute_wrt(
+                world,
+                hand,
+                state,
+                wrt,
+                T_est,
+                body,
+                rng,
+                speed=p["speed"],
+                only_object=True,
+                guard=p["guard"],
+                before_close=look,
+            )
+            T_true = arrived["T"]
+            # the true object's pose error as the grasp sees it: the hand, where it
+            # stopped (φ), relative to the object, against the goal grasp's pose
+            e = planar_of(wrt.waypoints[-1] @ inv(obs.T_world_hand) @ T_true)
             lift = wrt.lift or 0.1
+            z0 = world.body_pose(body)[2, 3]
+            _lift_and_hold(world, hand, state, lift)
+            rise = float(world.body_pose(body)[2, 3] - z0)
             touching = bool(world.contacts(state.body, body))
             return {
                 "error": e,
                 "inside": bool(ctx.goal_region.contains(*e)),
-                "tilt": tilt_of(T_at_grasp),
+                "short": bool(obs.arm_contact and obs.stop_u < wrt.k - SHORT_U),
+                "tilt": tilt_of(T_true),
                 "held": touching and rise > 0.5 * lift,
                 "rise": rise,
-                "true_pose_at_grasp": planar_of(T_at_grasp),
             }
 
         def reachable(wrt: Any, T_est: np.ndarray) -> bool:
@@ -280,6 +303,8 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
 
     if judged["tilt"] > TILT_LIMIT:
         failure = "knocked over"
+    elif judged["short"]:
+        failure = "stopped short"
     elif not judged["inside"]:
         failure = "outside goal region"
     elif not judged["held"]:
