@@ -84,7 +84,7 @@ def test_cluster_masses_sum_to_at_most_one_and_kept_mass_exceeds_half():
     la = engine(ctx, belief, max_branches=100)
     root = SparseBelief.from_belief(belief, 0.0)
     for action in la.actions:
-        _, masses = la.cluster_masses(root, action)
+        masses = la.cluster_masses(root, action)
         assert masses.min() >= 0 and masses.sum() <= 1 + 1e-9
         kept = sum(w for w, _ in la.branches(root, action))
         assert kept >= min(0.5, masses.sum()) - 1e-12
@@ -117,7 +117,9 @@ def test_clusters_hold_close_observations_and_rare_ones_are_pruned():
 
 
 def test_fast_risk_matches_the_belief_risk():
-    ctx, belief = strategy_context()
+    # half-widths off the grid's steps: no cell lies on the box's edge, where rounding
+    # would decide (belief.risk compares differences of cell centres, we exact multiples)
+    ctx, belief = strategy_context(goal_region=(0.013, 0.022, 0.5))
     rng = np.random.default_rng(7)
     geometry = MapGeometry(belief.grid, belief.grid, ctx.goal_region)
     for _ in range(10):

@@ -35,12 +35,12 @@ real observation (``belief.update``); the lookahead never feeds the real belief.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.special import xlogy
 
 from manipcli.tactile.grid import GridSpec, compose, relative, wrap_theta
 
@@ -51,13 +51,27 @@ __all__ = ["Lookahead", "MapGeometry", "SparseBelief"]
 class SparseBelief:
     """The cells of a belief on ``grid`` that carry mass.
 
-    cells: (m,) int64 flat indices (i·ny + j)·nθ + k, ascending; p: (m,) float, sums to 1.
+    cells: (m,) int64 flat indices (i·ny + j)·nθ + k, ascending; p: (m,) float, sums to 1;
+    i, j, k: (m,) int64, the cells' grid indices, and xy: (m,) int64 i·(2ny - 1) + j (what
+    ``MapGeometry`` gathers with); derived from ``cells`` when not given.
     """
 
     grid: GridSpec
     cells: np.ndarray
     p: np.ndarray
+    i: np.ndarray | None = None
+    j: np.ndarray | None = None
+    k: np.ndarray | None = None
+    xy: np.ndarray | None = None
     _risk: float | None = field(default=None, repr=False)
+    _index: dict = field(default_factory=dict, repr=False)  # MapGeometry -> table_index
+
+    def __post_init__(self) -> None:
+        if self.i is None or self.j is None or self.k is None:
+            ij, self.k = np.divmod(self.cells, self.grid.n[2])
+            self.i, self.j = np.divmod(ij, self.grid.n[1])
+        if self.xy is None:
+            self.xy = self.i * (2 * self.grid.n[1] - 1) + self.j
 
     @classmethod
     def from_belief(cls, belief: Any, cell_tol: float = 1e-3) -> SparseBelief:
@@ -66,17 +80,35 @@ class SparseBelief:
         cells = np.flatnonzero(flat > 0)
         return cls(belief.grid, cells, flat[cells]).trimmed(cell_tol)
 
+    def subset(self, mask: np.ndarray, p: np.ndarray | None = None) -> SparseBelief:
+        """The cells selected by the (m,) bool ``mask``, with masses ``p`` (default: the
+        current ones), not renormalised."""
+        q = self.p[mask] if p is None else p
+        return SparseBelief(
+            self.grid, self.cells[mask], q, self.i[mask], self.j[mask], self.k[mask], self.xy[mask]
+        )
+
     def trimmed(self, cell_tol: float) -> SparseBelief:
         """Normalised, cells below cell_tol / m of the mass dropped (at most cell_tol)."""
         total = float(self.p.sum())
         keep = self.p >= cell_tol * total / max(len(self.p), 1)
-        p = self.p[keep]
-        return SparseBelief(self.grid, self.cells[keep], p / p.sum())
+        if keep.all():
+            return SparseBelief(
+                self.grid, self.cells, self.p / total, self.i, self.j, self.k, self.xy
+            )
+        out = self.subset(keep)
+        out.p = out.p / out.p.sum()
+        return out
+
+    @property
+    def map_at(self) -> int:
+        """Position in ``cells`` of the most probable cell (the first one on ties)."""
+        return int(np.argmax(self.p))
 
     @property
     def map_cell(self) -> int:
-        """Flat index of the most probable cell (the first one on ties, as ``Belief``)."""
-        return int(self.cells[int(np.argmax(self.p))])
+        """Flat index of the most probable cell (as ``Belief.map_index``)."""
+        return int(self.cells[self.map_at])
 
     def entropy(self) -> float:
         q = self.p[self.p > 0]
@@ -90,73 +122,80 @@ class SparseBelief:
 
 
 class MapGeometry:
-    """Per MAP cell: each belief cell's nearest table cell and the goal-box test of ρ.
+    """Each belief cell's nearest table cell, and the goal-box test of ρ, for any MAP cell.
 
-    The offset e(s) = ŵ⁻¹ ∘ s of belief cell s = (i, j, k) from MAP cell m is separable: its
-    x-y part depends on (i, j) only (rotated by the MAP's θ) and its θ part on k only, so a
-    map is two small arrays, computed once per MAP and cached (``max_cached`` of them).
+    The offset e(s) = ŵ⁻¹ ∘ s of belief cell s = (i, j, k) from MAP cell m = (i_m, j_m, k_m)
+    is separable: its x-y part is R(-θ_m)·((i - i_m) sx, (j - j_m) sy), a function of the
+    integer differences and k_m only, and its θ part a function of (k, k_m). So both are
+    tabulated once, over every difference and every k_m ((nθ, 2nx-1, 2ny-1) and (nθ, nθ)),
+    and a node's map is a gather: no per-MAP computation at all.
     """
 
-    def __init__(
-        self, grid: GridSpec, table_grid: GridSpec, goal_region: Any = None, max_cached: int = 4096
-    ) -> None:
+    def __init__(self, grid: GridSpec, table_grid: GridSpec, goal_region: Any = None) -> None:
         self.grid = grid
         self.table_grid = table_grid
-        self.goal_region = goal_region
-        self.max_cached = max_cached
-        self._cache: dict[int, tuple[np.ndarray, ...]] = {}
-        self._ax = [grid.axis(a) for a in range(3)]
-
-    def at(self, map_cell: int) -> tuple[np.ndarray, ...]:
-        """(txy (nx·ny,) int64 table x-y part × table nθ, tt (nθ,) int64 table θ index,
-        inside_xy (nx·ny,) bool, inside_t (nθ,) bool) for the MAP cell ``map_cell``."""
-        hit = self._cache.get(map_cell)
-        if hit is not None:
-            return hit
-        g, tg = self.grid, self.table_grid
-        ny, nt = g.n[1], g.n[2]
-        im, rem = divmod(map_cell, ny * nt)
-        jm, km = divmod(rem, nt)
-        ax = self._ax
-        c, s = math.cos(ax[2][km]), math.sin(ax[2][km])
-        dx = (ax[0][:, None] - ax[0][im]) + 0.0 * ax[1][None, :]
-        dy = 0.0 * ax[0][:, None] + (ax[1][None, :] - ax[1][jm])
-        ex = (c * dx + s * dy).ravel()
-        ey = (-s * dx + c * dy).ravel()
-        dt = ax[2] - ax[2][km]
-        zeros_xy, zeros_t = np.zeros_like(ex), np.zeros_like(dt)
-        txy, _ = tg.nearest_index(np.stack([ex, ey, zeros_xy], axis=-1))
-        tt, _ = tg.nearest_index(np.stack([zeros_t, zeros_t, dt], axis=-1))
-        txy_flat = (txy[:, 0] * tg.n[1] + txy[:, 1]) * tg.n[2]
-        region = self.goal_region
+        nx, ny, nt = grid.n
+        tg = table_grid
+        self._w = 2 * ny - 1
+        self._h = 2 * nx - 1
+        di = np.arange(-(nx - 1), nx) * grid.step[0]
+        dj = np.arange(-(ny - 1), ny) * grid.step[1]
+        th = grid.axis(2)
+        c, s = np.cos(th)[:, None, None], np.sin(th)[:, None, None]
+        ex = c * di[None, :, None] + s * dj[None, None, :]  # (nθ, H, W)
+        ey = -s * di[None, :, None] + c * dj[None, None, :]
+        z = np.zeros_like(ex)
+        txy, _ = tg.nearest_index(np.stack([ex, ey, z], axis=-1))
+        self._txy = ((txy[..., 0] * tg.n[1] + txy[..., 1]) * tg.n[2]).astype(np.int64).ravel()
+        dt = th[None, :] - th[:, None]  # [k_m, k]
+        zt = np.zeros_like(dt)
+        tt, _ = tg.nearest_index(np.stack([zt, zt, dt], axis=-1))
+        self._tt = tt[..., 2].astype(np.int64).ravel()  # (nθ·nθ,)
+        region = goal_region
         if region is not None:
-            inside_xy = (np.abs(ex) <= region.x) & (np.abs(ey) <= region.y)
+            self._in_xy = ((np.abs(ex) <= region.x) & (np.abs(ey) <= region.y)).ravel()
             if region.theta_period > 0:
-                inside_t = np.abs(wrap_theta(dt, region.theta_period)) <= region.theta
+                self._in_t = (np.abs(wrap_theta(dt, region.theta_period)) <= region.theta).ravel()
             else:
-                inside_t = np.ones(len(dt), dtype=bool)
+                self._in_t = np.ones(dt.size, dtype=bool)
         else:
-            inside_xy = np.ones(len(ex), dtype=bool)
-            inside_t = np.ones(len(dt), dtype=bool)
-        out = (txy_flat.astype(np.int64), tt[:, 2].astype(np.int64), inside_xy, inside_t)
-        if len(self._cache) >= self.max_cached:
-            self._cache.pop(next(iter(self._cache)))
-        self._cache[map_cell] = out
-        return out
+            self._in_xy = np.ones(ex.size, dtype=bool)
+            self._in_t = np.ones(dt.size, dtype=bool)
 
-    def table_index(self, sb: SparseBelief, map_cell: int | None = None) -> np.ndarray:
-        """(m,) int64: the table cell of each of ``sb``'s cells, for the WRT run at its MAP."""
-        txy, tt, _, _ = self.at(sb.map_cell if map_cell is None else map_cell)
-        ij, k = np.divmod(sb.cells, self.grid.n[2])
-        return txy.take(ij) + tt.take(k)
+    def _gather_index(
+        self, sb: SparseBelief, idx: np.ndarray | None = None, at: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Positions in the x-y tables and in the θ tables of ``sb``'s cells (or of its
+        cells ``idx``) for the MAP at position ``at`` (default: ``sb``'s MAP)."""
+        nx, ny, nt = self.grid.n
+        at = sb.map_at if at is None else at
+        im, jm, km = int(sb.i[at]), int(sb.j[at]), int(sb.k[at])
+        base = (km * self._h + nx - 1 - im) * self._w + ny - 1 - jm
+        if idx is None:
+            return base + sb.xy, km * nt + sb.k
+        return base + sb.xy.take(idx), km * nt + sb.k.take(idx)
+
+    def inside(self, sb: SparseBelief, idx: np.ndarray | None, at: int) -> np.ndarray:
+        """(m,) bool: whether ``sb``'s cells (or its cells ``idx``) are inside the goal box
+        of the MAP cell at position ``at`` (where a successor of ``sb`` has its MAP)."""
+        xy, t = self._gather_index(sb, idx, at)
+        return self._in_xy.take(xy) & self._in_t.take(t)
+
+    def table_index(self, sb: SparseBelief) -> np.ndarray:
+        """(m,) int64: the table cell of each of ``sb``'s cells, for the WRT run at its MAP
+        (cached on ``sb``: every action with this table grid shares it)."""
+        out = sb._index.get(id(self))
+        if out is None:
+            xy, t = self._gather_index(sb)
+            out = sb._index[id(self)] = self._txy.take(xy) + self._tt.take(t)
+        return out
 
     def risk(self, sb: SparseBelief) -> float:
         """ρ(b) of the goal WRT at ``sb``'s MAP pose (as ``belief.risk``, on the kept cells)."""
         if sb._risk is None:
-            _, _, inside_xy, inside_t = self.at(sb.map_cell)
-            ij, k = np.divmod(sb.cells, self.grid.n[2])
-            inside = inside_xy.take(ij) & inside_t.take(k)
-            sb._risk = max(0.0, 1.0 - float(sb.p[inside].sum()))
+            xy, t = self._gather_index(sb)
+            inside = self._in_xy.take(xy) & self._in_t.take(t)
+            sb._risk = max(0.0, 1.0 - float(sb.p[inside].sum()) / float(sb.p.sum()))
         return sb._risk
 
 
@@ -226,10 +265,19 @@ class Lookahead:
         self.max_branches = max_branches
         self.cell_tol = cell_tol
         self.nodes = 0
-        # the goal box test uses the belief grid only; one geometry per table grid
-        self.goal_geometry = MapGeometry(grid, grid, goal_region)
+        # one geometry per table grid (the goal box test of ρ with any of them)
+        self.goal_region = goal_region
         self._geometry: dict[tuple, MapGeometry] = {}
         self.geometry = {a: self._geometry_for(self.space[a].grid) for a in self.actions}
+        self.goal_geometry = self.geometry[goal]
+        # Pr(z | e) of each table cell as (K, N) rows (gathers along K are then row
+        # operations); the pad cluster -1 becomes a dummy bin n_clusters
+        self._top: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for a in self.actions:
+            sp = self.space[a]
+            tc = np.asarray(sp.top_cluster, dtype=np.int64).T.copy()
+            tc[tc < 0] = sp.n_clusters
+            self._top[a] = (tc, np.ascontiguousarray(np.asarray(sp.top_prob, np.float64).T))
         self.members = {}
         for a in self.actions:
             group = np.asarray(self.space[a].group)
@@ -250,7 +298,7 @@ class Lookahead:
     def _geometry_for(self, table_grid: GridSpec) -> MapGeometry:
         key = (table_grid.n, table_grid.step, table_grid.theta_period)
         if key not in self._geometry:
-            self._geometry[key] = MapGeometry(self.grid, table_grid)
+            self._geometry[key] = MapGeometry(self.grid, table_grid, self.goal_region)
         return self._geometry[key]
 
     # ----------------------------------------------------------------------------------
@@ -262,39 +310,94 @@ class Lookahead:
     def leaf(self, sb: SparseBelief, kind: str) -> float:
         return self.risk(sb) if kind == "risk" else sb.entropy()
 
-    def cluster_masses(self, sb: SparseBelief, action: str) -> tuple[np.ndarray, np.ndarray]:
-        """(m,) int cluster label of each cell of ``sb`` (-1 pruned) and (n_clusters,)
-        float Pr(z | b, a) for ``action`` run at ``sb``'s MAP pose (sums to <= 1)."""
-        space = self.space[action]
-        lab = space.labels.take(self.geometry[action].table_index(sb))
-        ok = lab >= 0
-        masses = np.bincount(lab[ok], weights=sb.p[ok], minlength=space.n_clusters)
-        return lab, masses
+    def observe(self, sb: SparseBelief, action: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``action`` run at ``sb``'s MAP pose: (K, m) int clusters z and (K, m) float
+        b(s) Pr(z | s) of each cell of ``sb`` (padded with the dummy cluster n_clusters and
+        0), and (n_clusters,) float Pr(z | b, a) = Σ_s b(s) Pr(z | s) (sums to <= 1: pruned
+        observations are missing)."""
+        tc, tp = self._top[action]
+        idx = self.geometry[action].table_index(sb)
+        cl = tc.take(idx, axis=1)
+        lk = tp.take(idx, axis=1)
+        n = self.space[action].n_clusters
+        lk *= sb.p  # b(s) Pr(z | s), what everything below uses
+        masses = np.bincount(cl.ravel(), weights=lk.ravel(), minlength=n + 1)[:n]
+        return cl, lk, masses
 
-    def branches(self, sb: SparseBelief, action: str) -> list[tuple[float, SparseBelief]]:
-        """The kept observation branches of ``action`` at ``sb``: (Pr(group), SE(b, a, z)).
+    def cluster_masses(self, sb: SparseBelief, action: str) -> np.ndarray:
+        """(n_clusters,) Pr(z | b, a) for ``action`` at ``sb``'s MAP pose (``observe``)."""
+        return self.observe(sb, action)[2]
+
+    def kept(
+        self, sb: SparseBelief, action: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[float, int]]]:
+        """``observe``'s arrays and the branches [(Pr(group), its most likely cluster z)].
 
         Groups are sorted by probability and taken until their summed probability exceeds
-        ``keep_mass`` (at most ``max_branches``); each successor is the belief given the
-        group's most likely cluster. Probabilities are not renormalised here.
+        ``keep_mass`` (at most ``max_branches``). Empty when every observation was pruned.
         """
-        lab, masses = self.cluster_masses(sb, action)
+        cl, lk, masses = self.observe(sb, action)
         space = self.space[action]
         gm = np.bincount(space.group, weights=masses, minlength=space.n_groups)
         order = np.argsort(-gm, kind="stable")
         order = order[gm[order] > 0]
-        if len(order) == 0:  # every observation pruned: nothing is learnt
-            return [(1.0, self._moved(sb, action))]
+        if len(order) == 0:
+            return cl, lk, masses, []
         cum = np.cumsum(gm[order])
         n = min(int(np.searchsorted(cum, self.keep_mass, side="right")) + 1, len(order))
         out = []
         for g in order[: min(n, self.max_branches)]:
             members = self.members[action][g]
-            z = int(members[int(np.argmax(masses[members]))])
-            sel = lab == z
-            child = SparseBelief(self.grid, sb.cells[sel], sb.p[sel] / masses[z])
-            out.append((float(gm[g]), self._moved(child.trimmed(self.cell_tol), action)))
+            out.append((float(gm[g]), int(members[int(np.argmax(masses[members]))])))
+        return cl, lk, masses, out
+
+    @staticmethod
+    def _posterior(cl: np.ndarray, lk: np.ndarray, z: int) -> tuple[np.ndarray, np.ndarray]:
+        """SE(b, a, z) up to its normaliser: (r,) positions in ``sb`` of the cells with
+        Pr(z | s) > 0 and (r,) b(s) Pr(z | s) there. A cell lists each cluster at most once
+        among its K, so the entries of z are one per cell."""
+        m = cl.shape[1]
+        flat = np.flatnonzero(cl.ravel() == z)
+        return flat % m, lk.ravel().take(flat)
+
+    def branches(self, sb: SparseBelief, action: str) -> list[tuple[float, SparseBelief]]:
+        """The kept observation branches of ``action`` at ``sb``: (Pr(group), SE(b, a, z)),
+        each successor the belief given the group's most likely cluster z (``kept``).
+        Probabilities are not renormalised here."""
+        cl, lk, masses, kept = self.kept(sb, action)
+        if not kept:  # every observation pruned: nothing is learnt
+            return [(1.0, self._moved(sb, action))]
+        out = []
+        for w, z in kept:
+            idx, q = self._posterior(cl, lk, z)
+            order = np.argsort(idx, kind="stable")  # cells stay ascending
+            child = sb.subset(idx.take(order), q.take(order) / masses[z])
+            out.append((w, self._moved(child.trimmed(self.cell_tol), action)))
         return out
+
+    def _leaf_q(self, sb: SparseBelief, action: str, leaf: str) -> float:
+        """``q_value`` at depth 1 without building the successors (not reorientations):
+        each branch's risk (and entropy) straight from the parent's cells."""
+        cl, lk, masses, kept = self.kept(sb, action)
+        c_goal, c_a = self.costs[self.goal], self.costs[action]
+        bonus = 0.0 if action == self.goal else c_goal
+        if not kept:
+            r = self.risk(sb)
+            return self.leaf(sb, leaf) + (bonus if r < self.delta else c_a)
+        geometry = self.goal_geometry
+        total = weight = 0.0
+        for w, z in kept:
+            idx, q = self._posterior(cl, lk, z)
+            total_q = float(q.sum())
+            # the successor's MAP: its most probable cell, the first in cell order on ties
+            top = np.flatnonzero(q == q.max())
+            at = int(idx.take(top).min())
+            inside = geometry.inside(sb, idx, at)
+            r = max(0.0, 1.0 - float(q[inside].sum()) / total_q)
+            v = r if leaf == "risk" else float(-xlogy(q, q / total_q).sum()) / total_q
+            total += w * (v + (bonus if r < self.delta else c_a))
+            weight += w
+        return total / weight
 
     def _moved(self, sb: SparseBelief, action: str) -> SparseBelief:
         """The reorientation transition's modes applied to ``sb`` (others: unchanged)."""
@@ -317,25 +420,54 @@ class Lookahead:
     # ----------------------------------------------------------------------------------
     # search
 
-    def q_value(self, sb: SparseBelief, action: str, depth: int, leaf: str) -> float:
-        """Σ_z Pr(z | b, a) U_depth(SE(b, a, z), a), over the kept branches."""
-        self.nodes += 1
-        total = weight = 0.0
-        c_goal = self.costs[self.goal]
-        for w, child in self.branches(sb, action):
-            if self.risk(child) < self.delta:
-                u = self.leaf(child, leaf) + (0.0 if action == self.goal else c_goal)
-            else:
-                u = self.value(child, depth - 1, leaf) + self.costs[action]
-            total += w * u
-            weight += w
-        return total / weight
+    def q_value(
+        self, sb: SparseBelief, action: str, depth: int, leaf: str, bound: float = np.inf
+    ) -> float:
+        """Σ_z Pr(z | b, a) U_depth(SE(b, a, z), a), over the kept branches.
 
-    def value(self, sb: SparseBelief, depth: int, leaf: str) -> float:
-        """V_depth(b)."""
+        bound: the best value found so far among ``action``'s siblings. As soon as a lower
+        bound of the result reaches it the search of this action stops and returns that
+        lower bound (>= bound, so the parent's minimum is unchanged): branches not yet
+        searched count with their least possible U (leaf >= 0, so c_a, or leaf + the goal
+        bonus for a branch that terminates).
+        """
+        self.nodes += 1
+        if depth == 1 and action not in self.reorient:
+            return self._leaf_q(sb, action, leaf)
+        c_goal, c_a = self.costs[self.goal], self.costs[action]
+        bonus = 0.0 if action == self.goal else c_goal
+        branches = self.branches(sb, action)
+        weight = sum(w for w, _ in branches)
+        ends = [self.risk(child) < self.delta for _, child in branches]
+        u_low = [
+            self.leaf(child, leaf) + bonus if end else c_a
+            for (_, child), end in zip(branches, ends, strict=True)
+        ]
+        low = sum(w * u for (w, _), u in zip(branches, u_low, strict=True))
+        if low / weight >= bound:
+            return low / weight
+        for n, ((w, child), end) in enumerate(zip(branches, ends, strict=True)):
+            if end:
+                continue  # exact already
+            # the bound this branch's value must beat for the action to stay below bound
+            rest = (bound * weight - (low - w * u_low[n])) / w - c_a
+            u = self.value(child, depth - 1, leaf, rest) + c_a
+            low += w * (u - u_low[n])
+            if low / weight >= bound:
+                return low / weight
+        return low / weight
+
+    def value(self, sb: SparseBelief, depth: int, leaf: str, bound: float = np.inf) -> float:
+        """V_depth(b) (or a lower bound of it >= ``bound``, see ``q_value``)."""
         if depth <= 0:
             return self.leaf(sb, leaf)
-        return min(self.q_value(sb, a, depth, leaf) for a in self.actions)
+        best = bound
+        found = np.inf
+        for a in self.actions:
+            v = self.q_value(sb, a, depth, leaf, best)
+            found = min(found, v)
+            best = min(best, v)
+        return found
 
     def evaluate(self, belief: Any, depth: int, leaf: str = "risk") -> dict[str, float]:
         """The value of every action at the root ``belief`` (a ``Belief``), depth >= 1."""

@@ -19,19 +19,27 @@ The lookahead of RRG-Info branches on observations, and a WRT's nominal observat
    grid step per axis (the paper: "quite small"; it gives no number). A reference level's
    probability of a cluster is the mass of the offsets e whose nominal observation is in
    it, e ~ N(0, diag σ²): the WRT run at the MAP pose of a belief centred on the truth.
-3. **Belief-dependent agglomeration** (on the initial belief only, as in the paper):
+3. **Observation model over clusters.** Pr(z | e), the probability that a WRT run at
+   offset e yields an observation of cluster z: the sensor model of section 4.3.1 (Gaussians
+   on each reading's location and normal angle, σ by sensor kind) evaluated between e's
+   nominal observation and z's representative, for clusters of e's touch pattern (others:
+   0), normalised over the kept clusters plus e's own cluster when that was pruned (its
+   share is the pruned mass); each offset keeps its ``top_k`` most likely clusters. Soft,
+   so that offsets whose observations differ by less than the sensor noise are not told
+   apart by the lookahead (hard cluster membership made repeated goal grasps look decisive).
+4. **Belief-dependent agglomeration** (on the initial belief only, as in the paper):
    clusters whose posteriors from the initial belief have similar entropy and variances,
    d = |ΔH| + Σ_r |ΔV_r| with V_r in grid cells² (the paper's metric mixes m² and rad²
    with nats; cells make the terms comparable), are merged by average-linkage
-   agglomerative clustering until ``merge_fraction`` of them remain (the paper: this
-   "cuts the number of clusters in half"). A merged group's probability at a search node
-   is the sum of its members'; its successor belief is that of its most likely member
-   there (``lookahead``).
-4. **Belief-dependent sub-sampling** happens at each search node (``lookahead``): the
+   agglomerative clustering up to a linkage distance ``merge_distance`` (the paper reports
+   that this "cuts the number of clusters in half"). A merged group's probability at a
+   search node is the sum of its members'; its successor belief is that of its most likely
+   member there (``lookahead``).
+5. **Belief-dependent sub-sampling** happens at each search node (``lookahead``): the
    most likely groups whose summed probability exceeds ``keep_mass`` (0.5).
 
-Offsets whose observation was pruned carry the label -1: no branch is grown for them, so
-the cluster masses at a node sum to at most 1.
+Offsets whose observation was pruned carry the label -1, and their pruned share of Pr(z | e)
+belongs to no branch, so the cluster masses at a node sum to at most 1.
 """
 
 from __future__ import annotations
@@ -45,7 +53,15 @@ import numpy as np
 
 from manipcli.tactile.grid import GridSpec, wrap_theta
 
-__all__ = ["ClusterParams", "ReducedObservations", "build", "cluster_table", "reference_sigmas"]
+__all__ = [
+    "ClusterParams",
+    "ReducedObservations",
+    "build",
+    "cluster_likelihood",
+    "cluster_table",
+    "reference_sigmas",
+    "sensor_kind",
+]
 
 
 @dataclass(frozen=True)
@@ -56,9 +72,11 @@ class ClusterParams:
     to share a cluster (ours: about twice the fingertip sensor's σ of 5 mm, and its σ of
     30°). prune: clusters below this probability under every reference level are dropped
     (the paper: 0.1 %). intermediate_factor: the intermediate level's σ is the initial σ
-    divided by it (the paper: 5). merge_fraction: the share of clusters the belief-
-    dependent agglomeration keeps (the paper: half). keep_mass: per search node, the most
+    divided by it (the paper: 5). merge_distance: the average-linkage distance up to which
+    the belief-dependent agglomeration merges clusters. keep_mass: per search node, the most
     likely groups whose summed probability exceeds it are branched on (the paper: 0.5).
+    sigma_position, sigma_angle: the sensor model's σ per sensor kind (section 4.3.1), for
+    Pr(z | e); top_k: the clusters kept per offset in Pr(z | e).
     """
 
     position_tol: float = 0.01
@@ -67,6 +85,13 @@ class ClusterParams:
     intermediate_factor: float = 5.0
     merge_distance: float = 1.0
     keep_mass: float = 0.5
+    sigma_position: Mapping[str, float] = field(
+        default_factory=lambda: {"fingertip": 0.005, "pad": 0.01}
+    )
+    sigma_angle: Mapping[str, float] = field(
+        default_factory=lambda: {"fingertip": math.radians(30.0), "pad": math.radians(90.0)}
+    )
+    top_k: int = 3
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: identity equality
@@ -75,6 +100,8 @@ class ReducedObservations:
 
     labels: (N,) int32, the cluster of each table cell's nominal observation (flat index
     (i·ny + j)·nθ + k of the table grid), -1 where it was pruned.
+    top_cluster, top_prob: (N, K) int32 and float32, Pr(z | e) of each table cell's K most
+    likely clusters (-1 and 0 pad), summing to at most 1 per cell.
     group: (n_clusters,) int32, the merged group of each cluster (0..n_groups-1).
     representative: (n_clusters,) int64, the table cell of each cluster's representative
     (its most likely observation).
@@ -86,6 +113,8 @@ class ReducedObservations:
     labels: np.ndarray
     group: np.ndarray
     representative: np.ndarray
+    top_cluster: np.ndarray
+    top_prob: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -221,18 +250,97 @@ def _merge_groups(features: np.ndarray, distance: float) -> np.ndarray:
     return order[inverse]
 
 
+def sensor_kind(name: str) -> str:
+    """The kind of a sensor from its name, as the hands name them: "…tip" fingertip F/T
+    sensors, everything else a contact pad."""
+    return "fingertip" if name.endswith("tip") else "pad"
+
+
+def cluster_likelihood(
+    table: Any,
+    labels: np.ndarray,
+    raw_labels: np.ndarray,
+    raw_rep: np.ndarray,
+    raw_keep: np.ndarray,
+    params: ClusterParams | None = None,
+    kinds: Mapping[str, str] | None = None,
+    chunk: int = 2048,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pr(z | e) of the kept clusters (step 3): (N, K) int32 clusters and float32 probs.
+
+    labels: (N,) kept cluster of each cell (-1 pruned); raw_labels, raw_rep, raw_keep: the
+    clusters before pruning (labels, representatives, whether kept, in the same order as
+    the kept ones). kinds: sensor name -> "fingertip" | "pad" (default ``sensor_kind``).
+    """
+    params = params or ClusterParams()
+    N = table.grid.size
+    K = params.top_k
+    keys, patterns = _observation_keys(table)
+    S = patterns.shape[1] - 1
+    points = np.asarray(table.sensor_points, dtype=np.float64).reshape(N, S, 3)
+    normals = np.asarray(table.sensor_normals, dtype=np.float64).reshape(N, S, 3)
+    nrm = np.linalg.norm(normals, axis=-1, keepdims=True)
+    normals = normals / np.where(nrm > 0, nrm, 1.0)
+    names = tuple(table.sensors) or tuple(f"s{i}" for i in range(S))
+    kind = [(kinds or {}).get(n, sensor_kind(n)) for n in names]
+    wp = np.array([0.5 / params.sigma_position[k] ** 2 for k in kind])
+    wa = np.array([0.5 / params.sigma_angle[k] ** 2 for k in kind])
+    kept_rep = raw_rep[raw_keep]  # kept cluster z -> its representative cell
+    top_c = np.full((N, K), -1, dtype=np.int32)
+    top_p = np.zeros((N, K), dtype=np.float32)
+    for pid in range(len(patterns)):
+        cells = np.flatnonzero(keys == pid)
+        zs = np.flatnonzero(keys[kept_rep] == pid)  # kept clusters of this pattern
+        if len(zs) == 0:
+            continue
+        sensors = np.flatnonzero(patterns[pid, 1:])
+        reps = kept_rep[zs]
+        for start in range(0, len(cells), chunk):
+            e = cells[start : start + chunk]
+            # columns: the pattern's kept clusters, then e's own raw cluster's leader
+            own = raw_rep[raw_labels[e]]
+            logl = np.zeros((len(e), len(zs) + 1))
+            for s_ in sensors:
+                pe, ne = points[e, s_], normals[e, s_]
+                for col, other in ((slice(0, len(zs)), reps), (slice(len(zs), None), None)):
+                    if other is None:
+                        d2 = ((pe - points[own, s_]) ** 2).sum(-1)[:, None]
+                        cos = (ne * normals[own, s_]).sum(-1)[:, None]
+                    else:
+                        d2 = ((pe[:, None] - points[other, s_][None]) ** 2).sum(-1)
+                        cos = (ne[:, None] * normals[other, s_][None]).sum(-1)
+                    ang = np.arccos(np.clip(cos, -1.0, 1.0))
+                    logl[:, col] -= wp[s_] * d2 + wa[s_] * ang * ang
+            # the own cluster counts only when pruned (else it is one of the columns)
+            own_kept = raw_keep[raw_labels[e]]
+            logl[own_kept, -1] = -np.inf
+            logl -= logl.max(axis=1, keepdims=True)
+            prob = np.exp(logl)
+            prob /= prob.sum(axis=1, keepdims=True)
+            prob = prob[:, :-1]
+            k = min(K, len(zs))
+            best = np.argsort(-prob, axis=1, kind="stable")[:, :k]
+            top_c[e, :k] = zs[best]
+            top_p[e, :k] = np.take_along_axis(prob, best, axis=1)
+    top_p[top_p < 1e-6] = 0.0
+    top_c[top_p == 0] = -1
+    return top_c, top_p
+
+
 def build(
     tables: Mapping[str, Any],
     initial_belief: Any,
     params: ClusterParams | None = None,
     sigma: Sequence[float] | None = None,
+    sensor_kinds: Mapping[str, str] | None = None,
 ) -> dict[str, ReducedObservations]:
     """The reduced observation space of every WRT (steps 1-3 of the module docstring).
 
     tables: WRT name -> its ``ObservationTable`` (same grid steps as the belief);
     initial_belief: the run's initial ``Belief`` (its MAP pose is where every WRT is
     evaluated for the agglomeration); sigma: the initial uncertainty (σx, σy, σθ), by
-    default the standard deviations of ``initial_belief``.
+    default the standard deviations of ``initial_belief``; sensor_kinds: sensor name ->
+    kind (default ``sensor_kind``).
     """
     from manipcli.tactile.lookahead import MapGeometry, SparseBelief
 
@@ -246,25 +354,29 @@ def build(
         tg = table.grid
         levels = reference_sigmas(sigma, tg, params.intermediate_factor)
         priors = [_offset_prior(tg, s) for s in levels]
-        labels, rep = cluster_table(table, priors[0], params)
-        n_raw = len(rep)
-        mass = np.stack([np.bincount(labels, weights=pr, minlength=n_raw) for pr in priors])
+        raw_labels, raw_rep = cluster_table(table, priors[0], params)
+        n_raw = len(raw_rep)
+        mass = np.stack([np.bincount(raw_labels, weights=pr, minlength=n_raw) for pr in priors])
         keep = mass.max(axis=0) >= params.prune
         new_id = np.full(n_raw, -1, dtype=np.int64)
         new_id[keep] = np.arange(int(keep.sum()))
-        labels = new_id[labels].astype(np.int32)
-        rep = rep[keep]
+        labels = new_id[raw_labels].astype(np.int32)
+        rep = raw_rep[keep]
         n = len(rep)
+        top_c, top_p = cluster_likelihood(
+            table, labels, raw_labels, raw_rep, keep, params, sensor_kinds
+        )
         # belief-dependent agglomeration on the initial belief, at its MAP pose
         geometry = MapGeometry(initial_belief.grid, tg)
         idx = geometry.table_index(root)
-        lab = labels.take(idx)
-        masses = np.bincount(lab[lab >= 0], weights=root.p[lab >= 0], minlength=n)
+        cl, lk = top_c[idx], top_p[idx].astype(float) * root.p[:, None]
+        masses = np.bincount(cl[cl >= 0], weights=lk[cl >= 0], minlength=n)
         live = np.flatnonzero(masses > 0)
         feats = np.empty((len(live), 4))
         for r, c in enumerate(live):
-            sel = lab == c
-            feats[r] = _moments(initial_belief.grid, root.cells[sel], root.p[sel] / masses[c])
+            w = np.where(cl == c, lk, 0.0).sum(axis=1)
+            sel = w > 0
+            feats[r] = _moments(initial_belief.grid, root.cells[sel], w[sel] / masses[c])
         group = np.full(n, -1, dtype=np.int64)
         merged = _merge_groups(feats, params.merge_distance)
         group[live] = merged
@@ -277,6 +389,8 @@ def build(
             labels=labels,
             group=group.astype(np.int32),
             representative=rep,
+            top_cluster=top_c,
+            top_prob=top_p,
             info={
                 "raw_clusters": int(n_raw),
                 "clusters": int(n),
