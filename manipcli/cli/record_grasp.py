@@ -72,6 +72,117 @@ def _publish(inv: Invocation, model, grasps, kept_names: set[str]) -> None:
     )
 
 
+def _parse_region(text: str):
+    import math
+
+    from manipcli.errors import BadInput
+
+    try:
+        v = [float(t) for t in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
+        raise BadInput(
+            f"--goal-region '{text}' is not 'auto' or three half-widths x,y,θ >= 0 (m, m, rad)",
+            "write e.g. --goal-region auto or --goal-region 0.02,0.02,0.3",
+        )
+    return v
+
+
+def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
+    """Measure (``auto``) or set the goal region of the hand's goal grasp; save the database."""
+    import dataclasses
+
+    from manipcli import library
+    from manipcli.grasps.database import GoalRegion, save_database
+    from manipcli.tactile.wrt import goal_grasp
+
+    g = goal_grasp(db, hand_obj.name, model.name)
+    period = float(model.planar_symmetry_period())
+    measured = None
+    if text.strip().lower() == "auto":
+        from pydantic import BaseModel
+
+        from manipcli.executors.run import run_trials
+        from manipcli.grasps.tolerance import estimate_offset, measure_tolerance
+        from manipcli.sim.verify import verify_grasp, verify_payload
+
+        hand_config = (
+            hand_obj.config.model_dump(mode="json")
+            if isinstance(hand_obj.config, BaseModel)
+            else {}
+        )
+        written = [0]
+
+        def run(errors):
+            payloads = [
+                verify_payload(
+                    object_name=model.name,
+                    object_root=model.root,
+                    urdf_file=model.urdf_file,
+                    hand_cls=type(hand_obj),
+                    hand_config=hand_config,
+                    grasp_name=g.name,
+                    T_obj_grasp=g.T_obj_grasp,
+                    T_obj_pregrasp=g.T_obj_pregrasp,
+                    preshape=g.preshape,
+                    sim_config=inv.config.sim,
+                    record_config=inv.config.record_grasp,
+                    T_obj_est=estimate_offset(e),
+                )
+                for e in errors
+            ]
+            base = written[0]
+            written[0] += len(payloads)
+
+            def keep(i: int, rec: dict) -> None:
+                rec = {**rec, "error": list(errors[i])}
+                inv.writer.trial(base + i, rec, "manip.GraspVerification")
+
+            with inv.executor() as executor:
+                results = run_trials(
+                    verify_grasp,
+                    payloads,
+                    seed=inv.seed,
+                    executor=executor,
+                    on_result=keep,
+                    progress=not inv.quiet and not inv.json_mode,
+                    description=f"goal region of {g.name}",
+                )
+            return [(bool(r["kept"]), r.get("reason")) for r in results]
+
+        measured = measure_tolerance(run, period)
+        region = measured.region
+    else:
+        x, y, theta = _parse_region(text)
+        region = GoalRegion(
+            x=x, y=y, theta=theta if period > 0 else 3.141592653589793, theta_period=period
+        )
+    updated = dataclasses.replace(g, goal_region=region)
+    db.grasps = [updated if other is g else other for other in db.grasps]
+    out_path = library.grasps_write_path(model.name, inv.resolved)
+    save_database(db, out_path)
+    inv.artifact(out_path)
+    inv.show(
+        f"goal region of {model.name}/{g.name} ({hand_obj.name}): ±{region.x * 100:.1f} cm, "
+        f"±{region.y * 100:.1f} cm, ±{region.theta:.2f} rad"
+        + (f" (measured with {len(measured.tried)} verifications)" if measured else "")
+    )
+    return {
+        "object": model.name,
+        "hand": hand_obj.name,
+        "grasp": g.name,
+        "goal_region": {
+            "x": region.x,
+            "y": region.y,
+            "theta": region.theta,
+            "theta_period": region.theta_period,
+        },
+        "measured": None if measured is None else measured.summary(),
+        "database": str(out_path),
+    }
+
+
 @command(
     app,
     "record-grasp",
@@ -103,6 +214,12 @@ def record_grasp(
         None, "--executor", help="Executor plugin: local, dask."
     ),
     scheduler: str | None = typer.Option(None, "--scheduler", help="Dask scheduler address."),
+    goal_region: str | None = typer.Option(
+        None,
+        "--goal-region",
+        help="Set the goal region of the hand's goal grasp (its first verified one): 'auto' "
+        "measures the pose error it tolerates in pybullet, or x,y,θ half-widths (m, m, rad).",
+    ),
 ) -> dict:
     from manipcli import library, plugins
     from manipcli.errors import BadInput
@@ -144,6 +261,16 @@ def record_grasp(
             "stale": stale,
             "grasps": summaries,
         }
+
+    if goal_region is not None:
+        if grasp or sample or verify:
+            raise BadInput(
+                "--goal-region cannot be combined with --grasp, --sample or --verify",
+                "record the grasp first, then set its goal region in a second command",
+            )
+        if hand is None:
+            raise BadInput("--goal-region needs --hand", "add --hand NAME")
+        return _set_goal_region(inv, model, db, plugins.load("hands", hand, resolved), goal_region)
 
     if not grasp and not sample:
         raise BadInput(

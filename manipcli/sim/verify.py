@@ -60,8 +60,15 @@ def verify_payload(
     sim_config: SimConfig,
     record_config: RecordGraspConfig,
     T_world_obj: np.ndarray | None = None,
+    T_obj_est: np.ndarray | None = None,
 ) -> dict[str, Any]:
-    """The picklable, JSON-ready payload of one ``verify_grasp`` trial."""
+    """The picklable, JSON-ready payload of one ``verify_grasp`` trial.
+
+    ``T_world_obj``: where the object is placed (default the origin); ``T_obj_est``: where
+    the hand believes it is, relative to that (default exactly there): the hand runs the
+    grasp for ``T_world_obj @ T_obj_est``, the object being truly at ``T_world_obj`` (how a
+    grasp's tolerance to pose error is measured).
+    """
     return {
         "object": object_name,
         "object_root": str(object_root),
@@ -81,6 +88,7 @@ def verify_payload(
         "T_world_obj": np.asarray(
             np.eye(4) if T_world_obj is None else T_world_obj, dtype=float
         ).tolist(),
+        "T_obj_est": np.asarray(np.eye(4) if T_obj_est is None else T_obj_est, float).tolist(),
     }
 
 
@@ -135,8 +143,9 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
         if moved > 0.005 or tilted > 0.05:
             return finish("object not stable upright", world)
 
-        T_world_pregrasp = T_world_obj @ T_obj_pregrasp
-        T_world_grasp = T_world_obj @ T_obj_grasp
+        T_world_est = T_world_obj @ np.asarray(p.get("T_obj_est", np.eye(4)), dtype=float)
+        T_world_pregrasp = T_world_est @ T_obj_pregrasp
+        T_world_grasp = T_world_est @ T_obj_grasp
         state = hand.spawn(world, T_world_pregrasp)
         hand.open(world, state, p["grasp"]["preshape"] or None)
         if (
