@@ -66,15 +66,20 @@ def test_goal_wrt_comes_from_the_grasp_database(box):
     w = goal_wrt(box, HAND, db, config)
     g = db.grasps[0]
     assert w.kind == "goal" and w.name == "goal" and w.close
-    np.testing.assert_array_equal(w.waypoints, np.stack([g.T_obj_pregrasp, g.T_obj_grasp]))
+    np.testing.assert_array_equal(w.waypoints[-2:], np.stack([g.T_obj_pregrasp, g.T_obj_grasp]))
+    if w.k == 3:  # a low pregrasp is reached from straight above it, clear of the box
+        via = w.waypoints[0]
+        np.testing.assert_allclose(via[:3, :3], g.T_obj_pregrasp[:3, :3])
+        np.testing.assert_allclose(via[:2, 3], g.T_obj_pregrasp[:2, 3])
+        assert via[2, 3] > box.mesh().bounds[1, 2] + 0.1
     assert w.preshape == {"spread": 0.2}
     assert w.lift == pytest.approx(0.12) and w.cost == 2.5
     # the path: home, then the waypoints moved with the estimated pose
     T_est = T_from_xyz_rpy([0.4, 0.1, 0.0], [0, 0, 0.3])
     path = w.world_path(T_est)
-    assert path.shape == (3, 4, 4)
+    assert path.shape == (w.k + 1, 4, 4)
     np.testing.assert_allclose(path[0], w.T_world_home)
-    np.testing.assert_allclose(path[2], T_est @ g.T_obj_grasp)
+    np.testing.assert_allclose(path[-1], T_est @ g.T_obj_grasp)
 
 
 def test_missing_goal_grasp_names_the_command_that_records_one(box):
@@ -127,7 +132,7 @@ def test_information_wrts_put_the_fingers_on_either_side_of_parallel_faces(box):
         every = np.concatenate(list(sides.values()))
         assert every[:, 2].min() < 0.06 and every[:, 2].min() > -0.03
         # the approach is a straight line along the hand's own axis
-        step = w.waypoints[1][:3, 3] - w.waypoints[0][:3, 3]
+        step = w.waypoints[-1][:3, 3] - w.waypoints[-2][:3, 3]
         np.testing.assert_allclose(step / np.linalg.norm(step), T[:3, 2], atol=1e-9)
     # candidates far from the goal grasp come first: the first differs from the goal pose
     assert np.linalg.norm(finals[0] - goal.waypoints[-1][:3, 3]) > 0.02

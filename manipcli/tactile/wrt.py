@@ -244,6 +244,25 @@ def _approach(T_obj_hand: np.ndarray, distance: float) -> np.ndarray:
     return np.stack([pre, T_obj_hand])
 
 
+def from_above(waypoints: np.ndarray, model: Any, hand: Any) -> np.ndarray:
+    """The waypoints, preceded by the first one raised clear of the object when it is low.
+
+    Every WRT starts from the fixed home pose, and a straight move from there to a
+    pregrasp beside the object (a side grasp's) can sweep the fingers through it. Coming
+    down onto the first waypoint from above, with the whole open hand higher than the
+    object's top (fingertip reach plus 3 cm), keeps that first segment free of the object
+    whatever the estimate. (n, 4, 4) → (n or n + 1, 4, 4).
+    """
+    reach, _ = _hand_reach(hand, None)
+    safe = float(np.asarray(model.mesh().bounds)[1, 2]) + reach + 0.03
+    w = np.asarray(waypoints, dtype=float)
+    if w[0, 2, 3] >= safe - 1e-9:
+        return w
+    via = w[0].copy()
+    via[2, 3] = safe
+    return np.concatenate([via[None], w])
+
+
 def goal_grasp(database: Any, hand_name: str, object_name: str):
     """The goal grasp of ``hand_name`` in a ``GraspDatabase`` (verified ones first).
 
@@ -261,7 +280,8 @@ def goal_grasp(database: Any, hand_name: str, object_name: str):
 
 
 def goal_wrt(model: Any, hand: Any, database: Any, config: WRTConfig | None = None) -> WRT:
-    """The goal WRT: home → the goal grasp's pregrasp → its grasp, close, lift."""
+    """The goal WRT: home → (above the pregrasp →) the goal grasp's pregrasp → its grasp,
+    close, lift (``from_above``)."""
     config = config or WRTConfig()
     g = goal_grasp(database, hand.name, model.name)
     lifts = np.asarray(g.postgrasp_lifts, dtype=float).reshape(-1, 3)
@@ -270,7 +290,7 @@ def goal_wrt(model: Any, hand: Any, database: Any, config: WRTConfig | None = No
         name="goal",
         kind="goal",
         T_world_home=_home(config),
-        waypoints=np.stack([g.T_obj_pregrasp, g.T_obj_grasp]),
+        waypoints=from_above(np.stack([g.T_obj_pregrasp, g.T_obj_grasp]), model, hand),
         preshape=dict(g.preshape),
         close=True,
         lift=lift,
@@ -427,7 +447,7 @@ def info_wrts(
             name=f"info-{i}",
             kind="info",
             T_world_home=_home(config),
-            waypoints=_approach(candidates[c], config.approach_distance),
+            waypoints=from_above(_approach(candidates[c], config.approach_distance), model, hand),
             preshape={},
             close=True,
             cost=config.costs.get("info", 1.0),
@@ -481,7 +501,7 @@ def reorient_wrt(
         name=f"reorient{angle:+.2f}",
         kind="reorient",
         T_world_home=_home(config),
-        waypoints=_approach(grasp, config.approach_distance),
+        waypoints=from_above(_approach(grasp, config.approach_distance), model, hand),
         preshape={},
         close=True,
         rotate=angle,

@@ -1,0 +1,114 @@
+"""`manip simulate-tactile`: episodes in pybullet, on an object modelled from a mesh file.
+
+A jar (a cylinder, C∞, so the tables have one θ cell and are quick) is modelled from an
+STL written here, given a Barrett goal grasp with a ±3 cm goal region, and grasped from
+the paper's high initial uncertainty (5 cm, 5 cm, 30°) on a coarse grid.
+"""
+
+from __future__ import annotations
+
+import jsonschema
+import pytest
+import trimesh
+from cli_helpers import assert_bad_input
+
+from manipcli.runs import schemas
+from manipcli.runs.reader import read_run
+
+COMMON = ["--object", "jar", "--uncertainty", "high", "--grid", "15x15x1", "--max-actions", "5"]
+
+
+@pytest.fixture(scope="module")
+def jar(tmp_path_factory):
+    """A working directory holding the jar's model, grasps and tables."""
+    import subprocess
+    import sys
+
+    root = tmp_path_factory.mktemp("jar")
+    trimesh.creation.cylinder(radius=0.035, height=0.11).export(root / "jar.stl")
+
+    def run(*args):
+        proc = subprocess.run(
+            [sys.executable, "-m", "manipcli", *args], cwd=root, capture_output=True, text=True
+        )
+        assert proc.returncode == 0, proc.stderr
+        return proc
+
+    run("model-object", "jar", "--mesh", "jar.stl")
+    run("record-grasp", "jar", "--hand", "barrett", "--sample", "12", "--verify")
+    run("record-grasp", "jar", "--hand", "barrett", "--goal-region", "0.03,0.03,0")
+    return root
+
+
+def _sim(manip, root, strategy, trials, *extra):
+    r = manip(
+        "simulate-tactile",
+        *COMMON,
+        "--strategy",
+        strategy,
+        "--trials",
+        str(trials),
+        "--json",
+        *extra,
+        cwd=root,
+    )
+    assert r.returncode == 0, r
+    return r.json()
+
+
+def test_rrg_goal_beats_open_loop_from_high_uncertainty_on_the_same_seeds(manip, jar):
+    open_loop = _sim(manip, jar, "open-loop", 8)
+    rrg_goal = _sim(manip, jar, "rrg-goal", 8)
+    runs = [read_run(jar / out["run"]) for out in (open_loop, rrg_goal)]
+    # the same seeds place the jar at the same true poses for both strategies
+    poses = [[t["true_pose"] for t in run.trials] for run in runs]
+    assert poses[0] == poses[1]
+    assert open_loop["mean_actions"] == 1
+    assert rrg_goal["mean_actions"] > 1
+    assert rrg_goal["successes"] > open_loop["successes"], (open_loop, rrg_goal)
+    for out in (open_loop, rrg_goal):
+        assert out["trials"] == 8
+        assert out["ci90"][0] <= out["success_rate"] <= out["ci90"][1]
+        assert sum(out["failures"].values()) == out["trials"] - out["successes"]
+
+
+def test_the_run_records_actions_observations_and_belief_snapshots(manip, jar):
+    out = _sim(manip, jar, "rrg-goal", 2)
+    run = read_run(jar / out["run"])
+    assert len(run.trials) == 2
+    for t in run.trials:
+        assert t["actions"] == len(t["steps"]) + 1
+        assert len(t["selection_ms"]) >= len(t["steps"])
+        for step in t["steps"]:
+            assert step["action"] == "goal" and 0.0 <= step["risk_after"] <= 1.0
+            assert {"stop_u", "touched", "contacts"} <= set(step["observation"])
+        assert t["success"] == (t["failure"] is None)
+    scenes = list(run.iter_topic("/tactile/belief"))
+    # the initial belief and one snapshot per step, for every trial
+    assert len(scenes) == sum(len(t["steps"]) + 1 for t in run.trials)
+    schema = schemas.schema("foxglove.SceneUpdate")
+    for message in scenes:
+        jsonschema.validate(message.data, schema)
+
+
+def test_results_do_not_depend_on_the_number_of_workers(manip, jar):
+    one = _sim(manip, jar, "rrg-goal", 3, "--workers", "1")
+    two = _sim(manip, jar, "rrg-goal", 3, "--workers", "2")
+    strip = ("wall_seconds", "selection_ms", "steps")
+    a, b = (
+        [{k: v for k, v in t.items() if k not in strip} for t in read_run(jar / o["run"]).trials]
+        for o in (one, two)
+    )
+    assert a == b
+
+
+def test_bad_input(manip, jar, tmp_path):
+    assert_bad_input(
+        manip("simulate-tactile", *COMMON, "--uncertainty", "huge", cwd=jar), "--uncertainty"
+    )
+    assert_bad_input(manip("simulate-tactile", *COMMON, "--strategy", "guess", cwd=jar), "guess")
+    assert manip("model-object", "peg", "--primitive", "box 0.05 0.05 0.1").returncode == 0
+    assert_bad_input(
+        manip("simulate-tactile", "--object", "peg", "--trials", "1"),
+        "record-grasp peg --hand barrett",
+    )
