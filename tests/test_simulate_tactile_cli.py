@@ -15,7 +15,7 @@ from cli_helpers import assert_bad_input
 from manipcli.runs import schemas
 from manipcli.runs.reader import read_run
 
-COMMON = ["--object", "jar", "--uncertainty", "high", "--grid", "15x15x1", "--max-actions", "5"]
+COMMON = ["--object", "jar", "--uncertainty", "high", "--grid", "31x31x1", "--max-actions", "5"]
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,8 @@
 
 Failure reasons, in the order they are tested: ``"knocked over"`` (the object no longer
 stands as it rests: tilted by more than ``TILT_LIMIT``), ``"stopped short"`` (a contact
-stopped the goal WRT's guarded move before the grasp pose), ``"outside goal region"`` (the
+stopped the goal WRT's guarded move before its final approach began: the hand never
+reached the pregrasp), ``"outside goal region"`` (the
 object's pose error as the grasp met it: the goal grasp against where the hand stopped,
 relative to the object's true pose as the fingers start closing), ``"dropped"`` (the hand
 lifted but the object did not come along or fell).
@@ -39,7 +40,6 @@ from manipcli.executors.trials import Trial
 from manipcli.transforms import inv
 
 TILT_LIMIT = 0.35  # rad: tilted further than this the object counts as knocked over
-SHORT_U = 0.05  # path parameter: a goal grasp stopped earlier than this never reached the grasp
 HOLD_SECONDS = 0.5
 LIFT_SPEED = 0.1  # m/s
 _CACHE: OrderedDict[str, Any] = OrderedDict()
@@ -129,6 +129,7 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     from manipcli.objects.model import load_model
     from manipcli.tactile.belief import BeliefParams, initial_belief
     from manipcli.tactile.decision import DecisionContext
+    from manipcli.tactile.episode import grid_observation_params
     from manipcli.tactile.grid import GridSpec
     from manipcli.tactile.likelihood import ObservationParams, sdf_sampler
     from manipcli.tactile.observation_space import build as build_space
@@ -145,7 +146,11 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     g = p["grid"]
     grid = GridSpec(tuple(g["n"]), tuple(g["step"]), float(g["period"]))
     belief0 = initial_belief(grid, (0.0, 0.0, 0.0), tuple(p["sigma"]))
-    params = BeliefParams(ObservationParams(sensor_finger=sensor_fingers(hand)))
+    radius = float(np.linalg.norm(np.asarray(model.mesh().vertices)[:, :2], axis=1).max())
+    observation = grid_observation_params(
+        grid, radius, ObservationParams(sensor_finger=sensor_fingers(hand))
+    )
+    params = BeliefParams(observation)
     goal_region = GoalRegion(**p["goal_region"])
     sdf = sdf_sampler(model.sdf())
     space = build_space(tables, belief0, sigma=tuple(p["sigma"]))
@@ -272,7 +277,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
             return {
                 "error": e,
                 "inside": bool(ctx.goal_region.contains(*e)),
-                "short": bool(obs.arm_contact and obs.stop_u < wrt.k - SHORT_U),
+                "short": bool(obs.arm_contact and obs.stop_u < wrt.k - 1),
                 "tilt": tilt_of(T_true),
                 "held": touching and rise > 0.5 * lift,
                 "rise": rise,

@@ -97,6 +97,29 @@ class Episode:
         return len(self.steps) + (1 if self.grasp_pose is not None else 0)
 
 
+def grid_observation_params(grid: Any, radius: float, base: Any) -> Any:
+    """``base`` (``ObservationParams``) with its σ widened by the grid's cell size.
+
+    A cell stands for every pose within it, but the table holds the nominal observation
+    at its centre: a contact on an object truly elsewhere in the cell is off by up to half
+    a cell (and, turned, by the radius times half the θ step). Treating that offset as
+    uniform noise adds δ² = (sx² + sy²)/12 + (r·sθ)²/12 to every distance variance, so a
+    coarse grid does not turn one observation into certainty about the wrong cell (the
+    tactile paper's note on its 1 cm grid, section 5.1). Negligible on fine grids (2 mm
+    cells: δ < 1 mm).
+    """
+    import dataclasses
+    import math
+
+    sx, sy, st = (float(v) for v in grid.step)
+    d2 = (sx * sx + sy * sy) / 12.0 + (radius * st) ** 2 / 12.0
+    return dataclasses.replace(
+        base,
+        sigma_depth=math.sqrt(base.sigma_depth**2 + d2),
+        sigma_position={k: math.sqrt(v * v + d2) for k, v in base.sigma_position.items()},
+    )
+
+
 def _timed_choice(strategy: Strategy, belief: Belief, history: list[str], ctx: DecisionContext):
     t = time.perf_counter()
     decision = strategy.choose(belief, history, ctx)
