@@ -76,7 +76,8 @@ class ClusterParams:
     the belief-dependent agglomeration merges clusters. keep_mass: per search node, the most
     likely groups whose summed probability exceeds it are branched on (the paper: 0.5).
     sigma_position, sigma_angle: the sensor model's σ per sensor kind (section 4.3.1), for
-    Pr(z | e); top_k: the clusters kept per offset in Pr(z | e).
+    Pr(z | e); top_k: the clusters kept per offset in Pr(z | e); pad_locations: compare
+    pads' locations and normals too (default: a pad counts only as touching or not).
     """
 
     position_tol: float = 0.01
@@ -92,6 +93,7 @@ class ClusterParams:
         default_factory=lambda: {"fingertip": math.radians(30.0), "pad": math.radians(90.0)}
     )
     top_k: int = 3
+    pad_locations: bool = False
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: identity equality
@@ -157,8 +159,21 @@ def _observation_keys(table: Any) -> tuple[np.ndarray, np.ndarray]:
     return inverse.reshape(-1), patterns
 
 
+def _located(table: Any, params: ClusterParams, kinds: Mapping[str, str] | None) -> np.ndarray:
+    """(S,) bool: the sensors whose contact location and normal are compared (fingertips;
+    pads too with ``pad_locations``). A pad senses contact, not where (section 4.3.1): its
+    "location" is its own centre, so comparing two of them compares finger angles."""
+    S = np.asarray(table.sensor_touch).shape[-1]
+    names = tuple(table.sensors) or tuple(f"s{i}" for i in range(S))
+    kind = [(kinds or {}).get(n, sensor_kind(n)) for n in names]
+    return np.array([k == "fingertip" or params.pad_locations for k in kind], dtype=bool)
+
+
 def cluster_table(
-    table: Any, prior: np.ndarray, params: ClusterParams | None = None
+    table: Any,
+    prior: np.ndarray,
+    params: ClusterParams | None = None,
+    kinds: Mapping[str, str] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Leader clustering of a table's contact observation vectors (step 1).
 
@@ -175,6 +190,7 @@ def cluster_table(
     normals = np.asarray(table.sensor_normals, dtype=np.float64).reshape(N, S, 3)
     nrm = np.linalg.norm(normals, axis=-1, keepdims=True)
     normals = normals / np.where(nrm > 0, nrm, 1.0)
+    located = _located(table, params, kinds)
     cos_tol = math.cos(params.angle_tol)
     tol2 = params.position_tol**2
     order = np.lexsort((np.arange(N), -np.asarray(prior, dtype=float)))  # most likely first
@@ -182,7 +198,7 @@ def cluster_table(
     leaders: list[int] = []
     for pid in range(len(patterns)):
         members = order[keys[order] == pid]  # this pattern's cells, most likely first
-        sensors = np.flatnonzero(patterns[pid, 1:])
+        sensors = np.flatnonzero(patterns[pid, 1:] & located)
         if len(sensors) == 0:  # nothing touches: one observation
             labels[members] = len(leaders)
             leaders.append(int(members[0]))
@@ -283,6 +299,7 @@ def cluster_likelihood(
     normals = normals / np.where(nrm > 0, nrm, 1.0)
     names = tuple(table.sensors) or tuple(f"s{i}" for i in range(S))
     kind = [(kinds or {}).get(n, sensor_kind(n)) for n in names]
+    located = _located(table, params, kinds)
     wp = np.array([0.5 / params.sigma_position[k] ** 2 for k in kind])
     wa = np.array([0.5 / params.sigma_angle[k] ** 2 for k in kind])
     kept_rep = raw_rep[raw_keep]  # kept cluster z -> its representative cell
@@ -293,7 +310,7 @@ def cluster_likelihood(
         zs = np.flatnonzero(keys[kept_rep] == pid)  # kept clusters of this pattern
         if len(zs) == 0:
             continue
-        sensors = np.flatnonzero(patterns[pid, 1:])
+        sensors = np.flatnonzero(patterns[pid, 1:] & located)
         reps = kept_rep[zs]
         for start in range(0, len(cells), chunk):
             e = cells[start : start + chunk]
@@ -354,7 +371,7 @@ def build(
         tg = table.grid
         levels = reference_sigmas(sigma, tg, params.intermediate_factor)
         priors = [_offset_prior(tg, s) for s in levels]
-        raw_labels, raw_rep = cluster_table(table, priors[0], params)
+        raw_labels, raw_rep = cluster_table(table, priors[0], params, sensor_kinds)
         n_raw = len(raw_rep)
         mass = np.stack([np.bincount(raw_labels, weights=pr, minlength=n_raw) for pr in priors])
         keep = mass.max(axis=0) >= params.prune
