@@ -37,6 +37,10 @@ def _xy(e):
     return np.stack([e[:, 0], e[:, 1], 0 * e[:, 0]], -1)
 
 
+def _x(e):
+    return np.stack([e[:, 0], 0 * e[:, 0], 0 * e[:, 0]], -1)
+
+
 def _theta(e):
     return np.stack([0 * e[:, 0], 0 * e[:, 0], 0.1 * e[:, 2]], -1)  # 2 cm per θ cell
 
@@ -196,3 +200,20 @@ def test_config_rejects_bad_depths():
         cls.Config(depth=0)
     assert plugins.plugin_class("strategies", "rrg-info-entropy").Config().leaf == "entropy"
     assert math.isfinite(strategy("rrg-info").config.cell_tol)
+
+
+def test_bound_pruning_gives_the_exhaustive_values():
+    locations = {"goal": _theta, "info-xy": _xy, "info-none": _const, "info-x": _x}
+    ctx, belief = strategy_context(locations)
+    pruned = engine(ctx, belief)
+    full = engine(ctx, belief)
+    value, q_value = full.value, full.q_value
+    full.value = lambda sb, d, leaf, bound=np.inf: value(sb, d, leaf, np.inf)
+    full.q_value = lambda sb, a, d, leaf, bound=np.inf: q_value(sb, a, d, leaf, np.inf)
+    nodes = []
+    for depth in (2, 3):
+        pruned.nodes = full.nodes = 0
+        got, want = pruned.evaluate(belief, depth), full.evaluate(belief, depth)
+        assert got == pytest.approx(want, rel=1e-12)
+        nodes.append((pruned.nodes, full.nodes))
+    assert nodes[-1][0] < nodes[-1][1]  # and it did prune

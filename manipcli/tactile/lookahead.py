@@ -294,6 +294,25 @@ class Lookahead:
                 self.reorient[a] = [
                     (float(w), m) for w, m in zip(reorient_weights, maps, strict=True) if w > 0
                 ]
+        # reorientations whose successors can never terminate: the modes' turns are more
+        # than the goal box's θ width apart, so at most one mode's mass is inside the box
+        # of any MAP, and no single mode weighs 1 - δ (then Q >= c_a: pruned at once)
+        self.never_ends: set[str] = set()
+        region = goal_region
+        for a, modes in self.reorient.items():
+            turns = [
+                f * float(rotate[a])
+                for f, w in zip(fractions, reorient_weights, strict=True)
+                if w > 0
+            ]
+            period = getattr(region, "theta_period", 0.0)
+            apart = all(
+                abs(float(wrap_theta(t1 - t2, period))) > 2 * region.theta
+                for n, t1 in enumerate(turns)
+                for t2 in turns[n + 1 :]
+            )
+            if period > 0 and apart and max(w for w, _ in modes) < 1.0 - self.delta:
+                self.never_ends.add(a)
 
     def _geometry_for(self, table_grid: GridSpec) -> MapGeometry:
         key = (table_grid.n, table_grid.step, table_grid.theta_period)
@@ -432,9 +451,11 @@ class Lookahead:
         bonus for a branch that terminates).
         """
         self.nodes += 1
+        c_goal, c_a = self.costs[self.goal], self.costs[action]
+        if action in self.never_ends and c_a >= bound:
+            return c_a  # every branch costs c_a and more
         if depth == 1 and action not in self.reorient:
             return self._leaf_q(sb, action, leaf)
-        c_goal, c_a = self.costs[self.goal], self.costs[action]
         bonus = 0.0 if action == self.goal else c_goal
         branches = self.branches(sb, action)
         weight = sum(w for w, _ in branches)
