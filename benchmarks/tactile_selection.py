@@ -2,8 +2,11 @@
 
 For the drill's WRT set (goal, four information WRTs, sweep, reorientation) with the
 Barrett hand, on the paper's 31×31×25 grid, from the high-uncertainty initial belief
-(5 cm, 5 cm, 30°): one ``RRGInfo.choose`` at depth 1, 2 and 3 (median wall time). The
-reduced observation space is built once, outside the timing, as an episode does.
+(5 cm, 5 cm, 30°): one ``RRGInfo.choose`` at depth 1, 2 and 3, the median CPU time of
+this process (``time.process_time``). The search is single-threaded, so on an idle
+machine this is its wall time; on the shared machine the wall time mostly measures the
+other jobs (at load 9 on 2 cores it was 3-5 times the CPU time). The reduced observation
+space is built once, outside the timing, as an episode does.
 Targets (issue 4): depth 1 ≤ 30 ms, depth 2 ≤ 300 ms, depth 3 ≤ 3 s (the paper: 3 s,
 about 30 s, about 180 s).
 
@@ -71,9 +74,9 @@ def _choose_ms(depth: int, n: int) -> float:
     strategy.choose(belief, [], ctx)  # warm: the engine's tables are built once per context
     times = []
     for _ in range(n):
-        t = time.perf_counter()
+        t = time.process_time()
         strategy.choose(belief, [], ctx)
-        times.append(time.perf_counter() - t)
+        times.append(time.process_time() - t)
     return 1e3 * float(np.median(times))
 
 
