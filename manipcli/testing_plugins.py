@@ -533,11 +533,13 @@ def strategy_context(
     goal_region: tuple[float, float, float] = (0.01, 0.01, 0.3),
     delta: float = 0.1,
     max_actions: int = 10,
+    symmetry_order: int = 1,
 ) -> tuple[Any, Any]:
     """A small decision problem without a simulator: (DecisionContext, initial Belief).
 
-    A 9×9×5 grid (1 cm, 1 cm, 0.2 rad; C1); WRTs by name -> contact location function
-    (``synthetic_table``), the first one named "goal" is the goal WRT. Default: "goal"
+    A 9×9×5 grid (1 cm, 1 cm, 0.2 rad; C1 unless ``symmetry_order`` says otherwise); WRTs
+    by name -> contact location function (``synthetic_table``), the one named "goal" is
+    the goal WRT. Default: "goal"
     (the contact tells the orientation), "info-xy" (it tells the position) and "info-none"
     (always the same contact). The reduced observation space is built on the belief.
     """
@@ -553,7 +555,7 @@ def strategy_context(
             "info-xy": lambda e: np.stack([e[:, 0], e[:, 1], 0 * e[:, 0]], -1),
             "info-none": lambda e: np.zeros_like(e),
         }
-    grid = GridSpec.from_extent((0.04, 0.04, 0.4), (9, 9, 5), symmetry_order=1)
+    grid = GridSpec.from_extent((0.04, 0.04, 0.4), (9, 9, 5), symmetry_order=symmetry_order)
     wrts = {n: synthetic_wrt(n, "goal" if n == "goal" else "info") for n in locations}
     tables = {n: synthetic_table(n, grid, f) for n, f in locations.items()}
     belief = initial_belief(grid, np.array([0.5, 0.0, 0.0]), sigma)

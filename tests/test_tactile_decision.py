@@ -133,6 +133,22 @@ def test_fast_risk_matches_the_belief_risk():
         assert fast == pytest.approx(risk(b, ctx.goal_region), abs=1e-12)
 
 
+@pytest.mark.parametrize("order", [0, 2, 12])  # C∞ (one θ cell), C2, C12 (θ wraps)
+def test_symmetric_objects(order):
+    ctx, belief = strategy_context(goal_region=(0.013, 0.022, 0.1), symmetry_order=order)
+    geometry = MapGeometry(belief.grid, belief.grid, ctx.goal_region)
+    rng = np.random.default_rng(order)
+    for _ in range(5):
+        p = rng.random(belief.grid.shape) ** 8
+        b = Belief(belief.grid, belief.origin, p / p.sum())
+        fast = geometry.risk(SparseBelief.from_belief(b, 0.0))
+        assert fast == pytest.approx(risk(b, ctx.goal_region), abs=1e-12)
+    d = strategy("rrg-info", depth=2).choose(belief, [], ctx)
+    assert d.action in ctx.wrts and all(math.isfinite(v) for v in d.info["values"].values())
+    if order == 0:  # one θ cell: the goal's θ-coded contact is always the same
+        assert d.action == "info-xy"
+
+
 def test_rrg_info_picks_the_informative_wrt():
     locations = {"goal": _const, "info-none": _const, "info-xy": _xy}
     ctx, belief = strategy_context(locations, sigma=(0.02, 0.02, 1e-4))
