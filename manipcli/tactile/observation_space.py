@@ -155,7 +155,13 @@ def _observation_keys(table: Any) -> tuple[np.ndarray, np.ndarray]:
     touch = np.asarray(table.sensor_touch, dtype=bool).reshape(N, -1)
     stopped = np.isfinite(np.asarray(table.first_contact_u, dtype=float)).reshape(N, 1)
     bits = np.concatenate([stopped, touch], axis=1)
-    patterns, inverse = np.unique(bits, axis=0, return_inverse=True)
+    if bits.shape[1] > 62:  # pragma: no cover - no hand has that many sensors
+        patterns, inverse = np.unique(bits, axis=0, return_inverse=True)
+        return inverse.reshape(-1), patterns
+    # one integer per pattern: a 1-D unique is far faster than np.unique(axis=0)
+    code = bits.astype(np.int64) @ (np.int64(1) << np.arange(bits.shape[1], dtype=np.int64))
+    codes, inverse = np.unique(code, return_inverse=True)
+    patterns = ((codes[:, None] >> np.arange(bits.shape[1])) & 1).astype(bool)
     return inverse.reshape(-1), patterns
 
 
