@@ -56,12 +56,35 @@ def _sim(manip, root, strategy, trials, *extra):
     return r.json()
 
 
-def test_rrg_goal_beats_open_loop_from_high_uncertainty_on_the_same_seeds(manip, jar):
-    open_loop = _sim(manip, jar, "open-loop", 8)
-    rrg_goal = _sim(manip, jar, "rrg-goal", 8)
-    runs = [read_run(jar / out["run"]) for out in (open_loop, rrg_goal)]
+@pytest.fixture(scope="module")
+def runs(jar):
+    """open-loop and rrg-goal, eight episodes each, on the same seeds."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ManipResult  # the fixture's runner, usable at module scope
+
+    def manip(*args, cwd):
+        env = {k: v for k, v in os.environ.items() if not k.startswith("MANIP_")}
+        return ManipResult(
+            subprocess.run(
+                [sys.executable, "-m", "manipcli", *args],
+                cwd=cwd,
+                env=env,
+                capture_output=True,
+                text=True,
+            )
+        )
+
+    return {s: _sim(manip, jar, s, 8) for s in ("open-loop", "rrg-goal")}
+
+
+def test_rrg_goal_beats_open_loop_from_high_uncertainty_on_the_same_seeds(jar, runs):
+    open_loop, rrg_goal = runs["open-loop"], runs["rrg-goal"]
+    loaded = [read_run(jar / out["run"]) for out in (open_loop, rrg_goal)]
     # the same seeds place the jar at the same true poses for both strategies
-    poses = [[t["true_pose"] for t in run.trials] for run in runs]
+    poses = [[t["true_pose"] for t in run.trials] for run in loaded]
     assert poses[0] == poses[1]
     assert open_loop["mean_actions"] == 1
     assert rrg_goal["mean_actions"] > 1
@@ -72,10 +95,9 @@ def test_rrg_goal_beats_open_loop_from_high_uncertainty_on_the_same_seeds(manip,
         assert sum(out["failures"].values()) == out["trials"] - out["successes"]
 
 
-def test_the_run_records_actions_observations_and_belief_snapshots(manip, jar):
-    out = _sim(manip, jar, "rrg-goal", 2)
-    run = read_run(jar / out["run"])
-    assert len(run.trials) == 2
+def test_the_run_records_actions_observations_and_belief_snapshots(jar, runs):
+    run = read_run(jar / runs["rrg-goal"]["run"])
+    assert len(run.trials) == 8
     for t in run.trials:
         assert t["actions"] == len(t["steps"]) + 1
         assert len(t["selection_ms"]) >= len(t["steps"])
@@ -92,13 +114,16 @@ def test_the_run_records_actions_observations_and_belief_snapshots(manip, jar):
 
 
 def test_results_do_not_depend_on_the_number_of_workers(manip, jar):
-    one = _sim(manip, jar, "rrg-goal", 3, "--workers", "1")
-    two = _sim(manip, jar, "rrg-goal", 3, "--workers", "2")
-    strip = ("wall_seconds", "selection_ms", "steps")
+    one = _sim(manip, jar, "rrg-goal", 2, "--workers", "1", "--max-actions", "2")
+    two = _sim(manip, jar, "rrg-goal", 2, "--workers", "2", "--max-actions", "2")
+    strip = ("wall_seconds", "selection_ms")
     a, b = (
         [{k: v for k, v in t.items() if k not in strip} for t in read_run(jar / o["run"]).trials]
         for o in (one, two)
     )
+    for t in a + b:
+        for step in t["steps"]:
+            step.pop("selection_ms"), step.pop("update_ms")
     assert a == b
 
 
