@@ -129,6 +129,7 @@ def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
                     sim_config=inv.config.sim,
                     record_config=inv.config.record_grasp,
                     T_obj_est=estimate_offset(e),
+                    hold_only=True,
                 )
                 for e in errors
             ]

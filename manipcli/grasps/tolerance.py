@@ -2,9 +2,10 @@
 
 The tactile paper (section 5) hand-chose each object's goal region "to guarantee that
 being within the goal region ensures a stable grasp of the object". manip measures it
-instead, with the same verification as ``record-grasp --verify`` (approach, close, lift,
-hold; any push on the approach, stop short, slip or drop is a failure), run for an
-estimate that is off by a planar error e = (dx, dy, dθ), the object truly where it is:
+instead, with the verification of ``record-grasp --verify`` (approach, close, lift, hold)
+judging only the outcome — the object held, without slipping, after the lift; touching
+the table is a failure, pushing the object on the way is not — run for an estimate that
+is off by a planar error e = (dx, dy, dθ), the object truly where it is:
 
 1. along each axis and each sign, errors at ``steps`` evenly spaced fractions of the
    largest half-width tried; the axis' half-width is the last error before the first

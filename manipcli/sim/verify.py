@@ -61,13 +61,16 @@ def verify_payload(
     record_config: RecordGraspConfig,
     T_world_obj: np.ndarray | None = None,
     T_obj_est: np.ndarray | None = None,
+    hold_only: bool = False,
 ) -> dict[str, Any]:
     """The picklable, JSON-ready payload of one ``verify_grasp`` trial.
 
     ``T_world_obj``: where the object is placed (default the origin); ``T_obj_est``: where
     the hand believes it is, relative to that (default exactly there): the hand runs the
     grasp for ``T_world_obj @ T_obj_est``, the object being truly at ``T_world_obj`` (how a
-    grasp's tolerance to pose error is measured).
+    grasp's tolerance to pose error is measured). ``hold_only``: judge only whether the
+    object ends up held (a push on the approach, or a hand stopped short of the grasp
+    pose, is not a failure by itself: what a pose error allows the grasp to survive).
     """
     return {
         "object": object_name,
@@ -89,6 +92,7 @@ def verify_payload(
             np.eye(4) if T_world_obj is None else T_world_obj, dtype=float
         ).tolist(),
         "T_obj_est": np.asarray(np.eye(4) if T_obj_est is None else T_obj_est, float).tolist(),
+        "hold_only": bool(hold_only),
     }
 
 
@@ -155,7 +159,11 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
             return finish("collision at pregrasp", world)
         wait_fingers(world, hand, state, max_seconds=1.0)
 
+        hold_only = bool(p.get("hold_only", False))
+
         def approach_guard() -> str | None:
+            if hold_only:
+                return "collision on approach" if world.contacts(state.body, table) else None
             T = world.body_pose(obj)
             pushed = np.linalg.norm(T[:3, 3] - T_world_obj[:3, 3])
             turned = _rotation_angle(T_world_obj[:3, :3].T @ T[:3, :3])
@@ -180,7 +188,8 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
         # A hand stopped short of the grasp (its palm resting on the object, say) would
         # grasp somewhere else than the pose being recorded.
         T_reached = hand.pose(world, state)
-        if np.linalg.norm(T_reached[:3, 3] - T_world_grasp[:3, 3]) > APPROACH_REACH:
+        far = np.linalg.norm(T_reached[:3, 3] - T_world_grasp[:3, 3]) > APPROACH_REACH
+        if far and not hold_only:
             return finish("collision on approach", world)
 
         hand.close(world, state)
