@@ -17,7 +17,7 @@ from manipcli import plugins
 from manipcli.tactile.belief import Belief, initial_belief, risk
 from manipcli.tactile.decision import GRASP
 from manipcli.tactile.lookahead import Lookahead, MapGeometry, SparseBelief
-from manipcli.tactile.observation_space import ClusterParams, reference_sigmas
+from manipcli.tactile.observation_space import ClusterParams, build, reference_sigmas
 from manipcli.testing import check_strategy
 from manipcli.testing_plugins import strategy_context
 
@@ -233,3 +233,15 @@ def test_bound_pruning_gives_the_exhaustive_values():
         assert got == pytest.approx(want, rel=1e-12)
         nodes.append((pruned.nodes, full.nodes))
     assert nodes[-1][0] < nodes[-1][1]  # and it did prune
+
+
+def test_the_update_s_sensor_sigma_sets_how_sharp_the_clusters_are():
+    from manipcli.tactile.likelihood import ObservationParams
+
+    ctx, belief = strategy_context({"goal": _xy})
+    wide = ObservationParams(sigma_position={"fingertip": 0.02, "pad": 0.02})
+    blunt = build(ctx.tables, belief, sigma=(0.02, 0.02, 0.2), observation=wide)["goal"]
+    sharp = ctx.space["goal"]
+    assert (blunt.labels == sharp.labels).all()  # the same clusters, less certain
+    assert blunt.top_prob[:, 0].mean() < sharp.top_prob[:, 0].mean() - 0.1
+    assert (blunt.top_prob.sum(axis=1) <= 1 + 1e-6).all()

@@ -44,6 +44,7 @@ belongs to no branch, so the cluster masses at a node sum to at most 1.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -356,6 +357,7 @@ def build(
     params: ClusterParams | None = None,
     sigma: Sequence[float] | None = None,
     sensor_kinds: Mapping[str, str] | None = None,
+    observation: Any = None,
 ) -> dict[str, ReducedObservations]:
     """The reduced observation space of every WRT (steps 1-3 of the module docstring).
 
@@ -363,11 +365,19 @@ def build(
     initial_belief: the run's initial ``Belief`` (its MAP pose is where every WRT is
     evaluated for the agglomeration); sigma: the initial uncertainty (σx, σy, σθ), by
     default the standard deviations of ``initial_belief``; sensor_kinds: sensor name ->
-    kind (default ``sensor_kind``).
+    kind (default ``sensor_kind``); observation: the belief update's ``ObservationParams``,
+    whose σ per sensor kind then replace ``params``' (so that the lookahead's sensor is as
+    sharp as the update's, e.g. after ``episode.grid_observation_params`` widened it).
     """
     from manipcli.tactile.lookahead import MapGeometry, SparseBelief
 
     params = params or ClusterParams()
+    if observation is not None:
+        params = dataclasses.replace(
+            params,
+            sigma_position={**params.sigma_position, **dict(observation.sigma_position)},
+            sigma_angle={**params.sigma_angle, **dict(observation.sigma_angle)},
+        )
     if sigma is None:
         sigma = tuple(float(v) for v in np.sqrt(initial_belief.variances()))
     out: dict[str, ReducedObservations] = {}

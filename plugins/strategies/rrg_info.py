@@ -56,7 +56,8 @@ class RRGInfo(Strategy):
             if not space:  # built once, from the first belief seen (the initial one)
                 space = ctx.cache.get("space")
                 if space is None:
-                    space = ctx.cache["space"] = build(ctx.tables, belief)
+                    observation = getattr(ctx.params, "observation", None)
+                    space = ctx.cache["space"] = build(ctx.tables, belief, observation=observation)
             tp = getattr(ctx.params, "transition", None)
             engine = Lookahead(
                 g,
