@@ -8,10 +8,17 @@ from manipcli.runs.reader import read_run
 def test_help_lists_the_delivered_subcommands(manip):
     r = manip("--help")
     assert r.returncode == 0
-    for name in ("model-object", "record-grasp", "plugins", "config"):
+    for name in (
+        "model-object",
+        "record-grasp",
+        "precompute-wrt",
+        "simulate-tactile",
+        "plugins",
+        "config",
+    ):
         assert name in r.stdout
     # nothing that is not delivered yet is advertised
-    for name in ("simulate-tactile", "simulate-conveyor", "analyse", "not implemented"):
+    for name in ("simulate-conveyor", "analyse", "not implemented"):
         assert name not in r.stdout
 
 

@@ -153,7 +153,9 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     params = BeliefParams(observation)
     goal_region = GoalRegion(**p["goal_region"])
     sdf = sdf_sampler(model.sdf())
-    space = build_space(tables, belief0, sigma=tuple(p["sigma"]))
+    space = build_space(
+        tables, belief0, sigma=tuple(p["sigma"]), observation=params.observation
+    )
     ctx = DecisionContext(
         wrts=wrts,
         tables=tables,
