@@ -21,12 +21,12 @@ process; the hand class is found by name through ``manipcli.plugins``.
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from manipcli import plugins
 from manipcli.config import RecordGraspConfig, SimConfig
 from manipcli.executors.trials import Trial
 from manipcli.transforms import inv
@@ -60,15 +60,25 @@ def verify_payload(
     sim_config: SimConfig,
     record_config: RecordGraspConfig,
     T_world_obj: np.ndarray | None = None,
+    T_obj_est: np.ndarray | None = None,
+    hold_only: bool = False,
 ) -> dict[str, Any]:
-    """The picklable, JSON-ready payload of one ``verify_grasp`` trial."""
+    """The picklable, JSON-ready payload of one ``verify_grasp`` trial.
+
+    ``T_world_obj``: where the object is placed (default the origin); ``T_obj_est``: where
+    the hand believes it is, relative to that (default exactly there): the hand runs the
+    grasp for ``T_world_obj @ T_obj_est``, the object being truly at ``T_world_obj`` (how a
+    grasp's tolerance to pose error is measured). ``hold_only``: judge only whether the
+    object ends up held (a push on the approach, or a hand stopped short of the grasp
+    pose, is not a failure by itself: what a pose error allows the grasp to survive).
+    """
     return {
         "object": object_name,
         "object_root": str(object_root),
         "urdf_file": urdf_file,
         "hand": hand_cls.name,
         # lets a worker without the entry point (a test's registered hand) import it
-        "hand_target": f"{hand_cls.__module__}:{hand_cls.__qualname__}",
+        "hand_target": plugins.target_of(hand_cls),
         "hand_config": dict(hand_config),
         "sim": sim_config.model_dump(mode="json"),
         "record": record_config.model_dump(mode="json"),
@@ -81,24 +91,15 @@ def verify_payload(
         "T_world_obj": np.asarray(
             np.eye(4) if T_world_obj is None else T_world_obj, dtype=float
         ).tolist(),
+        "T_obj_est": np.asarray(np.eye(4) if T_obj_est is None else T_obj_est, float).tolist(),
+        "hold_only": bool(hold_only),
     }
 
 
 def _hand_class(payload: dict[str, Any]) -> type:
     from manipcli import plugins
-    from manipcli.errors import BadInput
 
-    try:
-        return plugins.plugin_class("hands", payload["hand"])
-    except BadInput:
-        target = payload.get("hand_target")
-        if not target:
-            raise
-        module, _, qualname = target.partition(":")
-        obj: Any = importlib.import_module(module)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-        return obj
+    return plugins.class_for("hands", payload["hand"], payload.get("hand_target"))
 
 
 def verify_grasp(trial: Trial) -> dict[str, Any]:
@@ -146,8 +147,9 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
         if moved > 0.005 or tilted > 0.05:
             return finish("object not stable upright", world)
 
-        T_world_pregrasp = T_world_obj @ T_obj_pregrasp
-        T_world_grasp = T_world_obj @ T_obj_grasp
+        T_world_est = T_world_obj @ np.asarray(p.get("T_obj_est", np.eye(4)), dtype=float)
+        T_world_pregrasp = T_world_est @ T_obj_pregrasp
+        T_world_grasp = T_world_est @ T_obj_grasp
         state = hand.spawn(world, T_world_pregrasp)
         hand.open(world, state, p["grasp"]["preshape"] or None)
         if (
@@ -157,7 +159,11 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
             return finish("collision at pregrasp", world)
         wait_fingers(world, hand, state, max_seconds=1.0)
 
+        hold_only = bool(p.get("hold_only", False))
+
         def approach_guard() -> str | None:
+            if hold_only:
+                return "collision on approach" if world.contacts(state.body, table) else None
             T = world.body_pose(obj)
             pushed = np.linalg.norm(T[:3, 3] - T_world_obj[:3, 3])
             turned = _rotation_angle(T_world_obj[:3, :3].T @ T[:3, :3])
@@ -182,7 +188,8 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
         # A hand stopped short of the grasp (its palm resting on the object, say) would
         # grasp somewhere else than the pose being recorded.
         T_reached = hand.pose(world, state)
-        if np.linalg.norm(T_reached[:3, 3] - T_world_grasp[:3, 3]) > APPROACH_REACH:
+        far = np.linalg.norm(T_reached[:3, 3] - T_world_grasp[:3, 3]) > APPROACH_REACH
+        if far and not hold_only:
             return finish("collision on approach", world)
 
         hand.close(world, state)
