@@ -35,19 +35,23 @@ def summarise(records: list[dict], level: float = 0.9) -> dict:
     """The run's figures: success rate with its binomial interval, actions, timings."""
     from collections import Counter
 
-    from manipcli.stats import binomial_ci, percentiles
+    import numpy as np
+
+    from manipcli.analysis.stats import clopper_pearson
 
     n = len(records)
     k = sum(1 for r in records if r["success"])
     selections = [ms for r in records for ms in r["selection_ms"]]
-    lo, hi = binomial_ci(k, n, level)
+    lo, hi = clopper_pearson(k, n, level) if n else (0.0, 1.0)
     return {
         "trials": n,
         "successes": k,
         "success_rate": k / n if n else 0.0,
         "ci90": [lo, hi],
         "mean_actions": (sum(r["actions"] for r in records) / n) if n else 0.0,
-        "selection_ms": percentiles(selections, (50, 90)),
+        "selection_ms": {
+            f"p{q}": float(np.percentile(selections, q)) if selections else None for q in (50, 90)
+        },
         "failures": dict(Counter(r["failure"] for r in records if r["failure"])),
     }
 
