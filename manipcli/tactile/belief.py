@@ -23,7 +23,7 @@ from manipcli.tactile.grid import (
     compose,
     wrap_theta,
 )
-from manipcli.tactile.likelihood import ObservationParams, log_likelihood
+from manipcli.tactile.likelihood import ObservationParams, _evaluate
 from manipcli.tactile.transition import TransitionParams, transition
 
 __all__ = [
@@ -182,9 +182,13 @@ def update(
     """
     params = params or BeliefParams()
     predicted = transition(belief, action, observation, params.transition)
-    logl = log_likelihood(predicted, action, observation, table, model_sdf, params.observation)
+    logl, post = _evaluate(predicted, observation, table, model_sdf, params.observation, True)
+    # the posterior in linear space (every factor is at most 1); if that underflowed
+    # everywhere (the observation is very unlikely under the prediction), in log space
+    if post is not None and float(post.sum()) > 1e-250:
+        return predicted.with_p(post.reshape(predicted.p.shape))
     with np.errstate(divide="ignore"):
-        logp = np.log(predicted.p) + logl
+        logp = np.log(predicted.p) + logl.reshape(predicted.p.shape)
     top = float(np.max(logp))
     if not np.isfinite(top):
         raise ValueError(

@@ -89,6 +89,7 @@ class SdfSampler:
         self._corners = corners @ self._strides  # (8,) order 000 001 010 011 100 … 111
         self._weights_bits = corners.astype(bool)
         self._fine_cache: tuple[np.ndarray, float, tuple[int, int]] | None = None
+        self._zrows: RowPlanes | None = None
 
     def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(m, 3) float object-frame points -> signed distance (m,) and unit normal (m, 3).
@@ -133,6 +134,29 @@ class SdfSampler:
             value = value + np.float32(abs(w - wc) * self.resolution)
         near = fine[k0 if t < 0.5 else k0 + 1]
         return Plane(self.origin[:2].copy(), spacing, shape, value, near[1], near[2], near[3])
+
+    def rows(self, z: np.ndarray) -> tuple[RowPlanes, np.ndarray, np.ndarray]:
+        """The fine x-y planes nearest to heights z, for one gather per reading and cell.
+
+        z: (R,) float. Returns the ``RowPlanes`` (layers built on first use), each z's
+        plane index (R,) int, and the distance (R,) float from each z to the field's z
+        range (to be added to the value, as ``plane`` does). A plane is the field's value
+        interpolated linearly in z between two voxel layers and its renormalised gradient,
+        at the fine spacing of x and y also in z, so the nearest plane is at most half a
+        fine step away; beyond the field's x-y box it is extended by ``ROW_PAD`` with
+        ``Plane.lookup``'s values (the nearest cell's, plus the distance to the box).
+        """
+        fine, spacing, (hx, hy) = self._fine()
+        nz = int(self.shape[2])
+        if self._zrows is None:
+            self._zrows = RowPlanes.empty(self, fine, spacing, (hx, hy))
+        planes = self._zrows
+        w = (np.asarray(z, dtype=float).reshape(-1) - self.origin[2]) / self.resolution
+        wc = np.clip(w, 0.0, nz - 1.0)
+        layer = np.rint(wc * planes.fz).astype(np.int64)
+        for li in np.unique(layer):
+            planes.build(int(li), fine)
+        return planes, layer, np.abs(w - wc) * self.resolution
 
     def _fine(self) -> tuple[np.ndarray, float, tuple[int, int]]:
         """(nz, 4, hx·hy) value and unit-normal layers resampled in x, y to about
@@ -188,6 +212,62 @@ class Plane:
         return (self.value.take(idx) + out, self.nx.take(idx), self.ny.take(idx), self.nz.take(idx))
 
 
+@dataclass(eq=False)
+class RowPlanes:
+    """Horizontal planes of a distance field at the fine spacing in x, y and z, padded.
+
+    data: (L, Hx·Hy, 4) float32, per plane and cell (value, unit normal) interleaved (one
+    gather fetches all four); cell (i, j) of a plane sits at ``origin + spacing · (i, j)``
+    (the fine grid of ``SdfSampler.plane`` moved out by ``pad`` cells). Plane l is at
+    height field origin + l · spacing_z, ``fz`` planes per voxel layer. ``np.empty``
+    backs ``data``: the memory of a plane is touched when it is first built.
+    """
+
+    data: np.ndarray
+    built: np.ndarray
+    origin: np.ndarray
+    spacing: float
+    shape: tuple[int, int]
+    pad: int
+    fz: int
+
+    @classmethod
+    def empty(
+        cls, sampler: SdfSampler, fine: np.ndarray, spacing: float, shape: tuple[int, int]
+    ) -> RowPlanes:
+        fz = max(1, round(sampler.resolution / spacing))  # z steps like x and y
+        n_layers = (int(sampler.shape[2]) - 1) * fz + 1
+        pad = int(math.ceil(ROW_PAD / spacing))
+        Hx, Hy = shape[0] + 2 * pad, shape[1] + 2 * pad
+        return cls(
+            data=np.empty((n_layers, Hx * Hy, 4), dtype=np.float32),
+            built=np.zeros(n_layers, dtype=bool),
+            origin=sampler.origin[:2] - pad * spacing,
+            spacing=spacing,
+            shape=(Hx, Hy),
+            pad=pad,
+            fz=fz,
+        )
+
+    def build(self, li: int, fine: np.ndarray) -> None:
+        """Fill plane ``li`` from the (nz, 4, hx·hy) layers of ``SdfSampler._fine``."""
+        if self.built[li]:
+            return
+        nz = fine.shape[0]
+        k0 = min(li // self.fz, nz - 2)
+        t = np.float32((li - k0 * self.fz) / self.fz)
+        mix = (1 - t) * fine[k0] + t * fine[k0 + 1]  # (4, hx·hy)
+        mix[1:] /= np.maximum(np.sqrt((mix[1:] ** 2).sum(axis=0)), 1e-12)
+        P, (Hx, Hy) = self.pad, self.shape
+        hx, hy = Hx - 2 * P, Hy - 2 * P
+        grid = np.pad(mix.reshape(4, hx, hy), ((0, 0), (P, P), (P, P)), mode="edge")
+        du = np.maximum(np.maximum(P - np.arange(Hx), np.arange(Hx) - (P + hx - 1)), 0)
+        dv = np.maximum(np.maximum(P - np.arange(Hy), np.arange(Hy) - (P + hy - 1)), 0)
+        grid[0] += (np.hypot(du[:, None], dv[None, :]) * self.spacing).astype(np.float32)
+        self.data[li] = grid.reshape(4, -1).T
+        self.built[li] = True
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.sqrt((v * v).sum(axis=-1, keepdims=True))
     return v / np.where(n > 0, n, 1.0)
@@ -196,6 +276,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 #: target x-y spacing (m) of the planes of a sampler, and the cap on its resampled values
 FINE_SPACING = 0.001
 MAX_FINE = 4_000_000
+#: how far (m) ``SdfSampler.rows`` extends the planes beyond the field's x-y box
+ROW_PAD = 0.03
 
 _SAMPLERS: weakref.WeakKeyDictionary[Any, SdfSampler] = weakref.WeakKeyDictionary()
 
@@ -222,12 +304,17 @@ class CellGeometry:
     its k only, so they are kept as dx, dy (nx·ny,) and dθ (nθ,); a flat belief index
     f = (i·ny + j)·nθ + k. ``table_index`` (N,) is the flat index of each cell's nearest
     cell of the table's grid (clipped onto it).
+
+    A geometry depends only on the two grids and the estimate relative to the belief's
+    origin, so ``cell_geometry`` keeps the last few; derived per-cell quantities are
+    cached on it (``_cache``).
     """
 
     dx: np.ndarray
     dy: np.ndarray
     dtheta: np.ndarray
     table_index: np.ndarray
+    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     def offsets(self, cells: np.ndarray) -> np.ndarray:  # for inspection and tests
         """(m, 3) float offsets of the flat belief indices ``cells``."""
@@ -235,12 +322,46 @@ class CellGeometry:
         ij, k = np.divmod(cells, nt)
         return np.stack([self.dx[ij], self.dy[ij], self.dtheta[k]], axis=-1)
 
+    def translation_cells(self, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        """R(-dθ) (dx, dy) in units of ``spacing``: two (nθ, nx·ny) float32 arrays (cached).
+
+        The part of a reading's object-frame position R(-θ)(l - t) shared by all readings.
+        """
+        key = ("t", spacing)
+        if key not in self._cache:
+            ct, st = np.cos(self.dtheta)[:, None], np.sin(self.dtheta)[:, None]
+            dx, dy = self.dx[None, :] / spacing, self.dy[None, :] / spacing
+            tu = (ct * dx + st * dy).astype(np.float32)
+            tv = (-st * dx + ct * dy).astype(np.float32)
+            self._cache[key] = (tu, tv)
+        return self._cache[key]
+
+    def translation_index(self, spacing: float, row: int) -> tuple[np.ndarray, ...]:
+        """``translation_cells`` rounded to whole cells (cached): iu, iv (nθ, nx·ny) int32,
+        the flat index iu·row + iv of the same shape, and per θ the (min, max) of iu and iv
+        (four (nθ,) arrays)."""
+        key = ("ti", spacing, row)
+        if key not in self._cache:
+            tu, tv = self.translation_cells(spacing)
+            iu, iv = np.rint(tu).astype(np.int32), np.rint(tv).astype(np.int32)
+            bounds = (iu.min(axis=1), iu.max(axis=1), iv.min(axis=1), iv.max(axis=1))
+            self._cache[key] = (iu, iv, iu * np.int32(row) + iv, *bounds)
+        return self._cache[key]
+
+
+_GEOMETRIES: dict[Any, CellGeometry] = {}
+_GEOMETRY_CACHE_SIZE = 32
+
 
 def cell_geometry(belief: Belief, observation: Any, table: Any) -> CellGeometry:
     """The ``CellGeometry`` of a belief for an observation's estimate and a table."""
     g, tg = belief.grid, table.grid
     est = planar_from_T(observation.T_world_obj_est)
     q = relative(est, belief.origin)  # the belief's origin in the estimate's frame
+    key = (g, tg, q.tobytes())
+    hit = _GEOMETRIES.get(key)
+    if hit is not None:
+        return hit
     cq, sq = math.cos(q[2]), math.sin(q[2])
     X, Y = g.axis(0)[:, None], g.axis(1)[None, :]
     dx = (q[0] + cq * X - sq * Y).ravel()
@@ -249,22 +370,83 @@ def cell_geometry(belief: Belief, observation: Any, table: Any) -> CellGeometry:
     txy, _ = tg.nearest_index(np.stack([dx, dy, np.zeros_like(dx)], axis=-1))
     tt, _ = tg.nearest_index(np.stack([0 * dtheta, 0 * dtheta, dtheta], axis=-1))
     flat = ((txy[:, 0] * tg.n[1] + txy[:, 1]) * tg.n[2])[:, None] + tt[None, :, 2]
-    return CellGeometry(dx, dy, dtheta, flat.ravel())
+    geometry = CellGeometry(dx, dy, dtheta, flat.ravel())
+    if len(_GEOMETRIES) >= _GEOMETRY_CACHE_SIZE:
+        _GEOMETRIES.pop(next(iter(_GEOMETRIES)))  # the oldest
+    _GEOMETRIES[key] = geometry
+    return geometry
 
 
 def _depth_at(table: Any, flat: np.ndarray, u: float) -> np.ndarray:
     """(N,) the table's swept-path depth of the prefix [0, u] for the given table cells."""
+    return _table_depth(table, u).take(flat).astype(float)
+
+
+def _table_depth(table: Any, u: float) -> np.ndarray:
+    """(table cells,) float32: the swept-path depth of the prefix [0, u] of every table cell.
+
+    Linear in u between the profile's samples, 0 before the first and the last after it.
+    """
     path_u = np.asarray(table.path_u, dtype=float)
     K = len(path_u)
-    dp = np.ascontiguousarray(table.depth_profile).reshape(-1)  # a view for a stored table
+    dp = _profile_by_u(table)  # (K, table cells)
     j = int(np.searchsorted(path_u, u, side="right")) - 1
     if j < 0:
-        return np.zeros(len(flat))
-    at = flat * K
+        return np.zeros(dp.shape[1], np.float32)
     if j >= K - 1:
-        return dp.take(at + (K - 1)).astype(float)
-    t = (u - path_u[j]) / (path_u[j + 1] - path_u[j])
-    return (1.0 - t) * dp.take(at + j) + t * dp.take(at + j + 1)
+        return dp[K - 1]
+    t = np.float32((u - path_u[j]) / (path_u[j + 1] - path_u[j]))
+    out = dp[j] * (1 - t)
+    out += t * dp[j + 1]
+    return out
+
+
+_PROFILES: weakref.WeakKeyDictionary[Any, np.ndarray] = weakref.WeakKeyDictionary()
+
+
+def _profile_by_u(table: Any) -> np.ndarray:
+    """(K, table cells) float32: the table's depth profile with u outermost, so that the
+    profile at one u is contiguous (cached per table object when it can be weakly
+    referenced, e.g. an ``ObservationTable``, whose arrays are not modified in place)."""
+    K = len(table.path_u)
+    def build() -> np.ndarray:
+        dp = np.asarray(table.depth_profile, dtype=np.float32).reshape(-1, K)
+        return np.ascontiguousarray(dp.T)
+    try:
+        hit = _PROFILES.get(table)
+    except TypeError:  # not weak-referenceable (a stand-in table): no cache
+        return build()
+    if hit is None or hit.shape[0] != K:
+        hit = build()
+        _PROFILES[table] = hit
+    return hit
+
+
+def _table_log_terms(table: Any, observation: Any, params: ObservationParams) -> np.ndarray:
+    """(table cells,) float32: the swept-path and free-finger log terms on the table's grid.
+
+    -d*²/2σ_d² of the (prefix of the) swept path, minus the same of each finger's closing
+    sweep for the fingers that closed without a reading (see ``log_likelihood``).
+    """
+    if observation.arm_contact:
+        depth = _table_depth(table, float(observation.stop_u) - params.trim_u)
+    else:
+        depth = _table_depth(table, float(np.inf))
+    c = np.float32(-0.5 / params.sigma_depth**2)
+    out = depth * depth
+    out *= c
+    if params.sensor_finger:
+        touched = {
+            params.sensor_finger[r.sensor]
+            for r in observation.contacts
+            if r.sensor in params.sensor_finger
+        }
+        fd = np.asarray(table.finger_depth)
+        fd = fd.reshape(-1, fd.shape[-1])
+        for f in range(fd.shape[1]):
+            if f not in touched:
+                out += c * fd[:, f] ** 2
+    return out
 
 
 def reading_log_terms(
@@ -283,51 +465,75 @@ def reading_log_terms(
     horizontal plane of the field). The nearest face f* is the field's zero set:
     d_f = |SDF(l_i)|; its normal is the SDF's gradient there, and d_n the angle between
     n_i and that normal.
+
+    The field is read at a sample of ``SdfSampler.rows`` (1 mm apart): the one at
+    round(R(-θ) l_i) - round(R(-θ) t_e), in fine cells, so that the second part is
+    computed once for all readings and the index of a reading and cell is one subtraction;
+    the sample is at most one cell (1 mm) per axis in x, y and half a cell in z from the
+    reading, well inside the sensors' σ (5 mm, 1 cm). All readings at once: one gather of
+    (value, normal) per cell and reading, and one batched product gives both the scaled
+    value and cos d_n.
     """
     readings = tuple(observation.contacts)
     nt = len(geometry.dtheta)
-    if not readings or len(columns) == 0:
-        return np.zeros((len(columns), nt))
+    m = len(columns)
+    if not readings or m == 0:
+        return np.zeros((m, nt))
     sampler = sdf_sampler(sdf)
-    _, fs, (hx, hy) = sampler._fine()
-    f32 = np.float32
     T_est_world = np.linalg.inv(np.asarray(observation.T_world_obj_est, dtype=float))
-    ct, st = np.cos(geometry.dtheta), np.sin(geometry.dtheta)
-    # R(-θ)(l - t) = R(-θ) l - R(-θ) t: the second part is shared by all readings, and
-    # everything is computed in fine-plane cells (float32: half the memory traffic)
-    dx = (geometry.dx.take(columns) / fs)[:, None]
-    dy = (geometry.dy.take(columns) / fs)[:, None]
-    tu = (ct * dx + st * dy).astype(f32)  # (m, nθ)
-    tv = (-st * dx + ct * dy).astype(f32)
-    total = np.zeros((len(columns), nt))
-    for r in readings:
-        pos = T_est_world[:3, :3] @ np.asarray(r.position, dtype=float) + T_est_world[:3, 3]
-        nrm = T_est_world[:3, :3] @ np.asarray(r.normal, dtype=float)
-        nrm = nrm / max(float(np.linalg.norm(nrm)), 1e-12)
-        plane = sampler.plane(float(pos[2]))
-        # per θ cell: the reading in fine-cell units, +0.5 so that truncation rounds to
-        # the nearest fine cell; its normal rotated into the object frame
-        lu = ((ct * pos[0] + st * pos[1] - plane.origin[0]) / fs + 0.5).astype(f32)
-        lv = ((-st * pos[0] + ct * pos[1] - plane.origin[1]) / fs + 0.5).astype(f32)
-        u = lu - tu
-        v = lv - tv
-        out = None
-        if not (u.min() >= 0 and v.min() >= 0 and u.max() < hx and v.max() < hy):
-            uc, vc = np.clip(u, 0.5, hx - 0.5), np.clip(v, 0.5, hy - 0.5)
-            out = np.sqrt((u - uc) ** 2 + (v - vc) ** 2) * fs
-            u, v = uc, vc
-        idx = u.astype(np.int32) * hy + v.astype(np.int32)
-        value = plane.value.take(idx)
-        if out is not None:
-            value = value + out
-        fx, fy, fz = plane.nx.take(idx), plane.ny.take(idx), plane.nz.take(idx)
-        nx = (ct * nrm[0] + st * nrm[1]).astype(f32)
-        ny = (-st * nrm[0] + ct * nrm[1]).astype(f32)
-        cos = nx * fx + ny * fy + f32(nrm[2]) * fz
-        angle = np.arccos(np.clip(cos, f32(-1.0), f32(1.0)))
-        sp, sa = params.sigma_position[r.kind], params.sigma_angle[r.kind]
-        total -= (0.5 / sp**2) * value * value + (0.5 / sa**2) * angle * angle
-    return total
+    pos = np.array([np.asarray(r.position, dtype=float) for r in readings])  # (R, 3)
+    nrm = np.array([np.asarray(r.normal, dtype=float) for r in readings])
+    pos = pos @ T_est_world[:3, :3].T + T_est_world[:3, 3]
+    nrm = nrm @ T_est_world[:3, :3].T
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    planes, layer, z_out = sampler.rows(pos[:, 2])
+    fs, (Hx, Hy) = planes.spacing, planes.shape
+    R = len(readings)
+    ct, st = np.cos(geometry.dtheta), np.sin(geometry.dtheta)  # (nθ,)
+    org = planes.origin
+    # per reading and θ: the reading rotated into the object frame, in whole fine cells
+    lu = np.rint((ct * pos[:, :1] + st * pos[:, 1:2] - org[0]) / fs).astype(np.int32)  # (R, nθ)
+    lv = np.rint((-st * pos[:, :1] + ct * pos[:, 1:2] - org[1]) / fs).astype(np.int32)
+    iu, iv, tflat, umin, umax, vmin, vmax = geometry.translation_index(fs, Hy)
+    if m != tflat.shape[1] or not np.array_equal(columns, np.arange(m)):
+        iu, iv, tflat = iu[:, columns], iv[:, columns], tflat[:, columns]
+        umin, umax, vmin, vmax = iu.min(axis=1), iu.max(axis=1), iv.min(axis=1), iv.max(axis=1)
+    base = lu * np.int32(Hy) + lv + (layer.astype(np.int32) * np.int32(Hx * Hy))[:, None]
+    idx = base[:, :, None] - tflat[None]  # (R, nθ, m)
+    # readings some of whose cells fall off the padded planes: clipped onto them, and the
+    # distance to them added to the value (as ``Plane.lookup``)
+    off = (lu - umax < 0) | (lu - umin >= Hx) | (lv - vmax < 0) | (lv - vmin >= Hy)
+    extra = {}
+    for r in np.flatnonzero(off.any(axis=1)):
+        u, v = lu[r][:, None] - iu, lv[r][:, None] - iv
+        uc, vc = np.clip(u, 0, Hx - 1), np.clip(v, 0, Hy - 1)
+        extra[r] = (np.hypot(u - uc, v - vc) * fs).astype(np.float32)
+        idx[r] = uc * Hy + vc + layer[r] * (Hx * Hy)
+    cells = planes.data.reshape(-1, 4).take(idx, axis=0)  # (R, nθ, m, 4)
+    # per reading and θ, the reading's normal in the object frame: cos d_n = cells @ w
+    f32 = np.float32
+    w = np.empty((R, nt, 4, 1), f32)
+    w[:, :, 0, 0] = 0.0
+    w[:, :, 1, 0] = ct * nrm[:, :1] + st * nrm[:, 1:2]
+    w[:, :, 2, 0] = -st * nrm[:, :1] + ct * nrm[:, 1:2]
+    w[:, :, 3, 0] = nrm[:, 2:3]
+    cos = np.matmul(cells, w)[..., 0]  # (R, nθ, m): a batch of small products, no BLAS
+    value = cells[..., 0] * (np.sqrt(0.5) / np.array(
+        [params.sigma_position[r.kind] for r in readings]
+    )).astype(f32)[:, None, None]  # d_f / (√2 σ_pos)
+    for r in range(R):
+        if r in extra or z_out[r] != 0:
+            sp = params.sigma_position[readings[r].kind]
+            value[r] += f32(math.sqrt(0.5) / sp) * (extra.get(r, f32(0)) + f32(z_out[r]))
+    np.multiply(value, value, out=value)
+    np.clip(cos, f32(-1.0), f32(1.0), out=cos)
+    np.arccos(cos, out=cos)
+    np.multiply(cos, cos, out=cos)
+    sa = np.array([params.sigma_angle[r.kind] for r in readings])
+    cos *= (0.5 / sa**2).astype(f32)[:, None, None]
+    value += cos
+    total = value.sum(axis=0) if R > 1 else value[0]  # float32: ~1e-7 relative
+    return -total.T.astype(np.float64)
 
 
 def log_likelihood(
@@ -360,48 +566,69 @@ def log_likelihood(
     action: the WRT (unused by this model beyond its table, kept for the one argument order).
     """
     del action  # the table is the action's model
-    params = params or ObservationParams()
+    logl, _ = _evaluate(belief, observation, table, model_sdf, params or ObservationParams())
+    return logl.reshape(belief.grid.shape)
+
+
+def _evaluate(
+    belief: Belief,
+    observation: Any,
+    table: Any,
+    model_sdf: Any,
+    params: ObservationParams,
+    posterior: bool = False,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """log Pr(o | s′, a) as ``log_likelihood`` (nx·ny, nθ) and, if ``posterior``, the
+    unnormalised posterior b(s′) Pr(o | s′, a) / c (same shape; None if it underflowed).
+
+    The table terms are evaluated on the table's grid and gathered once; the pruning bound
+    b(s′) · G(table terms) is computed in linear space (every Gaussian is at most 1), so
+    it is also the first factor of the posterior.
+    """
     geometry = cell_geometry(belief, observation, table)
-    flat = geometry.table_index
-    sd2 = params.sigma_depth**2
-    if observation.arm_contact:
-        depth = _depth_at(table, flat, float(observation.stop_u) - params.trim_u)
-    else:
-        depth = _depth_at(table, flat, float(np.inf))
-    logl = -0.5 * depth**2 / sd2
-    readings = tuple(observation.contacts)
-    if params.sensor_finger:
-        touched = {
-            params.sensor_finger[r.sensor] for r in readings if r.sensor in params.sensor_finger
-        }
-        n_f = table.finger_depth.shape[-1]
-        fd = np.ascontiguousarray(table.finger_depth).reshape(-1)
-        for f in range(n_f):
-            if f not in touched:
-                logl -= 0.5 * fd.take(flat * n_f + f).astype(float) ** 2 / sd2
-    if not readings:
-        return logl.reshape(belief.grid.shape)
-    with np.errstate(divide="ignore"):
-        a = np.log(belief.p.ravel()) + logl  # an upper bound of each cell's posterior mass
-    top = float(np.max(a))
-    if not np.isfinite(top):
-        return logl.reshape(belief.grid.shape)
-    # prune whole x-y columns (all θ of one position): per-θ terms then broadcast
     nt = belief.grid.n[2]
-    a2, logl2 = a.reshape(-1, nt), logl.reshape(-1, nt)
-    active = (a2 >= top - params.prune_nats).any(axis=1)
-    out = np.full(a2.shape, -np.inf)
+    logl = _table_log_terms(table, observation, params).take(geometry.table_index)
+    logl = logl.astype(np.float64).reshape(-1, nt)
+    readings = tuple(observation.contacts)
+    p = belief.p.reshape(-1, nt)
+    if not readings:
+        return logl, (p * np.exp(logl) if posterior else None)
+    a = p * np.exp(logl)  # an upper bound of each cell's posterior mass
+    top = float(a.max())
+    if top > 1e-250 and float(a.min()) >= top * math.exp(-params.prune_nats):
+        # every cell is within prune_nats of the best: nothing to prune
+        terms = reading_log_terms(geometry, np.arange(len(a)), observation, model_sdf, params)
+        logl += terms
+        return logl, (a * np.exp(terms) if posterior else None)
+    col = a.max(axis=1)
+    if not top > 1e-250:  # (nearly) everything underflowed: bound in log space
+        with np.errstate(divide="ignore"):
+            la = np.log(p) + logl
+        lt = float(np.max(la))
+        if not np.isfinite(lt):
+            return logl, None
+        a = np.exp(la - lt)
+        col = a.max(axis=1)
+        top = 1.0
+    # prune whole x-y columns (all θ of one position): per-θ terms then broadcast
+    active = col >= top * math.exp(-params.prune_nats)
     cols = np.flatnonzero(active)
-    if len(cols) == len(active):  # nothing pruned: no gathers
-        out = logl2 + reading_log_terms(geometry, cols, observation, model_sdf, params)
-        return out.reshape(belief.grid.shape)
-    out[cols] = logl2[cols] + reading_log_terms(geometry, cols, observation, model_sdf, params)
-    rest = ~active & np.isfinite(a2).any(axis=1)
-    if rest.any():
-        z = np.exp(a2[cols] - top + (out[cols] - logl2[cols])).sum()
-        if np.exp(a2[rest] - top).sum() > params.tolerance * z:
-            cols = np.flatnonzero(rest)
-            out[cols] = logl2[cols] + reading_log_terms(
-                geometry, cols, observation, model_sdf, params
-            )
-    return out.reshape(belief.grid.shape)
+    if len(cols) == len(active):  # nothing pruned
+        terms = reading_log_terms(geometry, cols, observation, model_sdf, params)
+        logl += terms
+        return logl, (a * np.exp(terms) if posterior else None)
+    out = np.full(logl.shape, -np.inf)
+    post = np.zeros(logl.shape) if posterior else None
+    terms = reading_log_terms(geometry, cols, observation, model_sdf, params)
+    out[cols] = logl[cols] + terms
+    rest = ~active & (p > 0).any(axis=1)
+    z = float((a[cols] * np.exp(terms)).sum())
+    if post is not None:
+        post[cols] = a[cols] * np.exp(terms)
+    if rest.any() and a[rest].sum() > params.tolerance * z:
+        cols = np.flatnonzero(rest)
+        terms = reading_log_terms(geometry, cols, observation, model_sdf, params)
+        out[cols] = logl[cols] + terms
+        if post is not None:
+            post[cols] = a[cols] * np.exp(terms)
+    return out, post

@@ -237,23 +237,38 @@ def shift_theta_columns(p: np.ndarray, shift: np.ndarray, wrap: bool) -> np.ndar
     """Each (i, j) column of p moved by its own ``shift[i, j]`` cells along θ (linear split).
 
     p: (nx, ny, nθ); shift: (nx, ny) float; off-grid mass dropped unless ``wrap``.
+    out[i, j, k] = (1 - f) p[i, j, k - n] + f p[i, j, k - n - 1], n = ⌊shift[i, j]⌋.
     """
     nx, ny, nt = p.shape
-    fl = np.floor(shift)
-    n = fl.astype(np.int64)[..., None]
-    f = (shift - fl)[..., None]
-    k = np.arange(nt)[None, None, :]
-    base = (np.arange(nx * ny) * nt).reshape(nx, ny, 1)
-    flat = p.ravel()
-    out = np.zeros_like(p)
-    for lag, w in ((n, 1.0 - f), (n + 1, f)):
-        src = k - lag
-        if wrap:
-            out += w * flat.take(base + src % nt)
-        else:
-            ok = (src >= 0) & (src < nt)
-            out += (w * ok) * flat.take(base + np.clip(src, 0, nt - 1))
-    return out
+    fl = np.floor(shift).reshape(-1, 1)
+    f = shift.reshape(-1, 1) - fl
+    # one gather of nθ + 1 source cells per column serves both lags: g[:, k + 1] is the
+    # source of lag n at k and g[:, k] that of lag n + 1
+    src = np.arange(-1, nt)[None, :] - fl.astype(np.int64)  # (nx·ny, nθ + 1)
+    if wrap:
+        src %= nt
+        g = p.reshape(-1, nt).take(src + (np.arange(nx * ny) * nt)[:, None])
+    else:
+        # a zero column on either side: sources off the grid read it
+        ext = np.zeros((nx * ny, nt + 2))
+        ext[:, 1:-1] = p.reshape(-1, nt)
+        np.clip(src, -1, nt, out=src)
+        src += 1 + (np.arange(nx * ny) * (nt + 2))[:, None]
+        g = ext.take(src)
+    out = g[:, 1:] * (1.0 - f)
+    out += g[:, :-1] * f
+    return out.reshape(nx, ny, nt)
+
+
+def shift_matrix(n: int, shift: float, wrap: bool) -> np.ndarray:
+    """(n, n) float: the linear map of ``shift_axis`` along one axis of n cells (S @ v)."""
+    lo = math.floor(shift)
+    f = shift - lo
+    if wrap:  # S[i, j] = 1 where i ≡ j + lag (mod n)
+        eye = np.eye(n)
+        return (1.0 - f) * np.roll(eye, lo, axis=0) + f * np.roll(eye, lo + 1, axis=0)
+    # S[i, j] = 1 where i = j + lag: np.eye's diagonal k = -lag (none when |lag| >= n)
+    return (1.0 - f) * np.eye(n, k=-lo) + f * np.eye(n, k=-lo - 1)
 
 
 def bump_grid(
@@ -313,12 +328,50 @@ def transition(
         return belief.with_p(out, new_origin)
     if not observation.contacts and not observation.arm_contact:
         return belief
-    stay = blur(belief.p, g, params.pose_sigma(params.sigma_stay))
     if params.p_bump <= 0:
-        return belief.with_p(stay)
-    moved = bump_grid(belief.p, g, belief.origin, observation, params)
-    bumped = blur(moved, g, params.pose_sigma(params.sigma_bump))
-    return belief.with_p((1.0 - params.p_bump) * stay + params.p_bump * bumped)
+        return belief.with_p(blur(belief.p, g, params.pose_sigma(params.sigma_stay)))
+    return belief.with_p(_stay_or_bump(belief.p, g, belief.origin, observation, params))
+
+
+def _stay_or_bump(
+    p: np.ndarray, grid: GridSpec, origin: np.ndarray, observation: Any, params: TransitionParams
+) -> np.ndarray:
+    """(1 - p_b) blur(p, σ_stay) + p_b blur(bump_grid(p), σ_bump), unnormalised, fused.
+
+    The same linear maps as those functions, composed differently: the bump's constant x-y
+    shift (``shift_axis``) is folded into the bump blur's x and y matrices (K S instead of
+    K then S), the passes run θ, y, x, and the last (x) pass of both modes is one product
+    of the stacked matrices [(1 - p_b) K_x^stay | p_b K_x^bump S_x] with the stacked
+    intermediates, which also sums the mixture.
+    """
+    nx, ny, nt = grid.shape
+    F, tau0 = contact_wrench(observation)
+    X, Y = grid.axis(0)[:, None], grid.axis(1)[None, :]
+    c0, s0 = math.cos(origin[2]), math.sin(origin[2])
+    moved = p
+    if nt > 1:
+        ox = origin[0] + c0 * X - s0 * Y  # world centre of each column's object
+        oy = origin[1] + s0 * X + c0 * Y
+        turn = params.turn_per_torque * (tau0 - (ox * F[1] - oy * F[0]))  # (nx, ny) rad
+        moved = shift_theta_columns(p, turn / grid.step[2], grid.theta_wraps)
+    d = params.shift_per_force * F
+    local = (c0 * d[0] + s0 * d[1], -s0 * d[0] + c0 * d[1])
+    wraps = (False, False, grid.theta_wraps)
+    ks, kb = [], []
+    for sig, out in ((params.sigma_stay, ks), (params.sigma_bump, kb)):
+        sc = grid.sigma_cells(params.pose_sigma(sig))
+        out.extend(_kernel(grid.n[a], round(sc[a], 9), wraps[a]) for a in range(3))
+    for a in (0, 1):
+        if local[a] != 0:
+            kb[a] = kb[a] @ shift_matrix(grid.n[a], local[a] / grid.step[a], wrap=False)
+    pb = params.p_bump
+    with _one_blas_thread():
+        stacked = np.empty((2 * nx, ny, nt))
+        for half, (k, q) in enumerate(((ks, p), (kb, moved))):
+            r = q.reshape(-1, nt) @ k[2].T if nt > 1 else q.reshape(-1, nt)  # θ
+            stacked[half * nx : (half + 1) * nx] = np.matmul(k[1], r.reshape(nx, ny, nt))  # y
+        kx = np.hstack([(1.0 - pb) * ks[0], pb * kb[0]])  # x, and the mixture
+        return (kx @ stacked.reshape(2 * nx, -1)).reshape(nx, ny, nt)
 
 
 __all__ = [
@@ -329,6 +382,7 @@ __all__ = [
     "contact_wrench",
     "push",
     "shift_axis",
+    "shift_matrix",
     "shift_theta_columns",
     "transition",
 ]
