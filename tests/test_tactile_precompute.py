@@ -395,3 +395,64 @@ def test_real_barrett_hand_closes_on_the_box_from_above(models):
     # every contact is on one of the box's y faces (the fingers close along y)
     assert np.all(np.abs(np.abs(pts[:, 1]) - 0.02) < 0.006)
     assert {pts[:, 1].min() < 0, pts[:, 1].max() > 0} == {True}
+
+
+def test_lattice_reads_are_the_shifted_reads_up_to_the_rounded_offset(models):
+    from manipcli.tactile.precompute import _Field
+
+    field = _Field(models["box"].sdf())
+    lattice = field.lattice((0.05, 0.05, 0.02))
+    rng = np.random.default_rng(4)
+    q = (rng.uniform(-0.06, 0.06, (400, 3)) + (0, 0, 0.025)).astype(np.float32)
+    d = rng.uniform(-0.03, 0.03, (150, 2)).astype(np.float32)
+    got = lattice.min_reads(q, lattice.offsets(d))
+    ref = field.shifted(q, d).min(axis=1)
+    # the offset is rounded to 1/8 voxel: a read moves to the neighbouring voxel at most
+    assert np.mean(got == ref) > 0.9
+    np.testing.assert_allclose(got, ref, atol=1.01 * field.res)
+    # reads beyond the field's box but within the padding are its clipped reads
+    hi = field.sdf.bounds[1]
+    out = np.float32([[hi[0] + 0.01, 0.0, 0.02], [0.0, hi[1] + 0.015, 0.03]])
+    got = lattice.min_reads(out, lattice.offsets(d))
+    np.testing.assert_allclose(got, field.shifted(out, d).min(axis=1), atol=1.01 * field.res)
+    # beyond the padding: None (the caller falls back to ``shifted``)
+    assert lattice.min_reads(q + np.float32([0.12, 0.0, 0.0]), lattice.offsets(d)) is None
+
+
+class _ReversedExecutor:
+    """Runs items here in reverse order, each through a pickle round trip (as workers)."""
+
+    def map_unordered(self, fn, items):
+        import pickle
+
+        items = list(items)
+        for k in reversed(range(len(items))):
+            yield k, fn(pickle.loads(pickle.dumps(items[k])))
+
+
+def test_precompute_all_through_an_executor_gives_the_same_tables(models, tmp_path):
+    box = models["box"]
+    wrts = [
+        straight_down(0.0, 0.0, 0.20, 0.03),
+        replace(straight_down(0.01, 0, 0.2, 0.03), name="down2"),
+        replace(straight_down(-0.01, 0, 0.2, 0.03), name="down3"),
+    ]
+    grid = GridSpec(n=(3, 3, 1), step=(0.01, 0.01, 0.2), theta_period=math.pi)
+    here = precompute_all(box, HAND, wrts, grid, tmp_path / "here", None)
+    calls = []
+    there = precompute_all(
+        box,
+        HAND,
+        wrts,
+        grid,
+        tmp_path / "there",
+        lambda i, n, w: calls.append(i),
+        executor=_ReversedExecutor(),
+    )
+    assert [r[0] for r in there] == [w.name for w in wrts]  # in the WRTs' order
+    assert calls == [0, 1, 2, 3]
+    for (_, _, a), (_, _, b) in zip(here, there, strict=True):
+        ta, tb = ObservationTable.load(a), ObservationTable.load(b)
+        assert ta.input_hash == tb.input_hash
+        np.testing.assert_array_equal(ta.depth_profile, tb.depth_profile)
+        np.testing.assert_array_equal(ta.sensor_touch, tb.sensor_touch)

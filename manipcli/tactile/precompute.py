@@ -121,22 +121,36 @@ class _Field:
         """Distances of ``A[i] @ p + b[i]`` for every pose i and point p -> (n, m) float32.
 
         A (n, 3, 3), b (n, 3): hand frame -> object frame per pose; pts (m, 3), hand frame.
+        The three coordinates of every pose and point come out of one product
+        (3n, 4) @ (4, m) with the scale to voxels and the origin folded in.
         """
         pts = np.asarray(pts, dtype=np.float32)
-        flat = None
-        for a in range(3):
-            qa = A[:, a, :] @ pts.T + (b[:, a] - self.origin[a])[:, None]
-            qa *= self.inv_res
-            qa += np.float32(0.5)
-            ia = qa.astype(np.int32)
-            np.maximum(ia, 0, out=ia)
-            np.minimum(ia, self.hi[a], out=ia)
-            ia *= self.strides[a]
-            if flat is None:
-                flat = ia
-            else:
-                flat += ia
+        n, m = len(A), len(pts)
+        M = np.empty((3, n, 4), np.float32)
+        M[:, :, :3] = np.transpose(A, (1, 0, 2))
+        M[:, :, 3] = (np.asarray(b, dtype=np.float32) - self.origin).T
+        M *= self.inv_res
+        M[:, :, 3] += np.float32(0.5)
+        ph = np.empty((4, m), np.float32)
+        ph[:3] = pts.T
+        ph[3] = 1.0
+        u = (M.reshape(3 * n, 4) @ ph).reshape(3, n, m)
+        i = u.astype(np.int32)  # u < 0 truncates toward 0: clipped to 0 anyway
+        np.clip(i, 0, self.hi[:, None, None], out=i)
+        flat = i[0] * self.strides[0]
+        flat += i[1] * self.strides[1]
+        flat += i[2]
         return self.flat[flat]
+
+    def lattice(self, reach: Sequence[float]) -> _Lattice:
+        """The field padded by ``reach`` (m) per axis on both sides, for
+        ``_Lattice.min_reads`` (the last one is cached)."""
+        pad = tuple(int(math.ceil(max(r, 0.0) / self.res)) + 1 for r in reach)
+        cache = self.__dict__.setdefault("_lattices", {})
+        if pad not in cache:
+            cache.clear()  # one at a time: they can be large
+            cache[pad] = _Lattice(self, pad)
+        return cache[pad]
 
     def exact(self, p: np.ndarray) -> np.ndarray:
         """(n, 3) -> (n,) trilinear signed distance (``SignedDistanceField.__call__``)."""
@@ -149,6 +163,75 @@ class _Field:
         g = np.stack([self.exact(p + h * e) - self.exact(p - h * e) for e in np.eye(3)], -1)
         norm = np.linalg.norm(g, axis=-1, keepdims=True)
         return (g / np.maximum(norm, 1e-12)).astype(np.float32)
+
+
+class _Lattice:
+    """Nearest reads of a ``_Field`` at many points, each shifted by many x-y offsets.
+
+    The field is padded with its edge values (so reads within the padding equal the
+    field's clipped reads) and an offset d is split once into whole voxels and a fraction
+    rounded to 1/Q voxel, so that the flat index of point p shifted by -d is
+    ``base[class(d), p] - whole(d)``: one table of Q² rows per set of points, one row copy
+    and one subtraction per (offset, point) instead of per-axis arithmetic. The read is
+    then that of ``_Field.shifted`` for an offset moved by at most 1/(2Q) voxel per axis
+    (0.1 mm at 1.7 mm voxels), far below the field's own error.
+    """
+
+    Q = 8
+
+    def __init__(self, field: _Field, pad: tuple[int, int, int]) -> None:
+        n = field.hi + 1
+        v = field.flat.reshape(tuple(int(x) for x in n))
+        self.values = np.pad(v, [(p, p) for p in pad], mode="edge").ravel()
+        self.pad = np.array(pad, dtype=np.int64)
+        shape = n + 2 * self.pad
+        self.hi = shape - 1
+        if self.values.size >= 2**31:
+            raise ValueError("the padded field is too large for int32 indices")
+        self.strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+        self.field = field
+
+    def offsets(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(n, 2) x-y offsets -> whole-voxel part (n, 2) int, its flat index (n,) int32 and
+        the fraction class (n,) int of each (see the class docstring)."""
+        # float32 as ``_Field.shifted``, so that reads on a voxel boundary round alike
+        u = (np.asarray(d, dtype=np.float32) * self.field.inv_res).astype(np.float64)
+        whole = np.floor(u)
+        c = np.rint((u - whole) * self.Q).astype(np.int64)
+        whole = whole.astype(np.int64) + c // self.Q  # a fraction rounded up to 1
+        c %= self.Q
+        flat = (whole[:, 0] * self.strides[0] + whole[:, 1] * self.strides[1]).astype(np.int32)
+        return whole, flat, c[:, 0] * self.Q + c[:, 1]
+
+    def min_reads(
+        self, q: np.ndarray, offsets: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> np.ndarray | None:
+        """min over the points q (m, 3) of the reads at q - (d, 0), for each of the offsets
+        (``offsets(d)``, n of them) -> (n,) float32; None when some read would fall beyond
+        the padding (the caller then uses ``_Field.shifted``)."""
+        whole, dflat, cls = offsets
+        Q = self.Q
+        f = self.field  # float32 as ``_Field.shifted``
+        u = (np.asarray(q, dtype=np.float32) - f.origin) * f.inv_res + np.float32(0.5)
+        iq = np.floor(u)
+        frac = u - iq
+        iq = iq.astype(np.int64) + self.pad
+        # every read is at iq - whole - {0, 1} per x-y axis, iq in z
+        lo = iq[:, :2].min(axis=0) - whole.max(axis=0) - 1
+        hi = iq[:, :2].max(axis=0) - whole.min(axis=0)
+        if (lo < 0).any() or (hi > self.hi[:2]).any():
+            return None
+        if iq[:, 2].min() < 0 or iq[:, 2].max() > self.hi[2]:
+            return None
+        base = (iq @ self.strides).astype(np.int32)  # (m,)
+        steps = np.arange(Q) / Q
+        # floor(u - whole - c/Q) = iq - whole - [frac < c/Q], per axis
+        bx = (frac[None, :, 0] < steps[:, None]) * np.int32(self.strides[0])  # (Q, m)
+        by = (frac[None, :, 1] < steps[:, None]) * np.int32(self.strides[1])
+        table = (base[None, None, :] - bx[:, None, :] - by[None, :, :]).reshape(Q * Q, -1)
+        idx = table.take(cls, axis=0)
+        idx -= dflat[:, None]
+        return self.values.take(idx).min(axis=1)
 
 
 @functools.lru_cache(maxsize=4)
@@ -343,6 +426,16 @@ def compute_table(
     # are "not near": at least pad from the object wherever it is
     pad = 0.04
     near_xy = rho + reach + pad
+    # the lattice reads of the path: points within near_xy (x-y) and pad (z) of the object,
+    # shifted by up to reach
+    lo, hi = model.sdf().bounds
+    lattice = field.lattice(
+        (
+            near_xy + reach - min(-lo[0], hi[0]),
+            near_xy + reach - min(-lo[1], hi[1]),
+            max(lo[2] - (zlo - pad), (zhi + pad) - hi[2]),
+        )
+    )
 
     K, S, F = len(path_u), len(hand.sensors), len(closing)
     n = len(D)
@@ -377,6 +470,7 @@ def compute_table(
             return q @ R_inv.T
 
         Dr = D @ R_inv[:2, :2].T  # the offsets in the same rotated frame
+        lattice_offsets = lattice.offsets(Dr)
         mins = np.full((n, K), np.inf, np.float32)
         running = np.zeros(n, np.float32)
         active = np.ones(n, bool)
@@ -412,7 +506,11 @@ def compute_table(
                 if not keep.any():
                     mins[sel, j] = bound[sel] = min(max(float(s0.min()) - r, 0.0), limit, pad)
                     continue
-                sd = field.shifted(Pr[keep], Dr[sel]).min(axis=1)
+                sd = None
+                if len(sel) >= _Lattice.Q**2 // 2:  # else the table costs more than it saves
+                    sd = lattice.min_reads(Pr[keep], tuple(o[sel] for o in lattice_offsets))
+                if sd is None:
+                    sd = field.shifted(Pr[keep], Dr[sel]).min(axis=1)
                 mins[sel, j] = sd
                 bound[sel] = np.minimum(sd, min(limit, pad))
                 running[sel] = np.maximum(running[sel], -sd)
@@ -536,31 +634,56 @@ def precompute_all(
     progress_callback: Callable[[int, int, str], None] | None = None,
     *,
     force: bool = False,
+    executor: Any | None = None,
     **params: Any,
 ) -> list[tuple[str, float, Path]]:
     """Compute and save the table of every WRT; [(wrt name, seconds, table path)].
 
     A table already on disk with the same input hash is kept (0 seconds) unless ``force``.
     ``progress_callback(i, total, wrt_name)`` is called before each WRT and once at the end
-    with i == total. ``params`` go to ``compute_table``.
+    with i == total (with an executor: as each table is done, in completion order).
+    ``executor``: an ``Executor`` (``manipcli.extension_points``) that computes the tables
+    in its workers, one WRT per item (a table depends only on its inputs, so the results
+    do not depend on the workers); None computes them here, one after another.
+    ``params`` go to ``compute_table``.
     """
-    results = []
     total = len(wrts)
-    for i, wrt in enumerate(wrts):
-        if progress_callback is not None:
-            progress_callback(i, total, wrt.name)
+    jobs = []
+    for wrt in wrts:
         path = table_path(out_dir, wrt.name)
-        t = time.perf_counter()
         key = _hash_for(model, hand, wrt, grid, params)
-        if not force and is_current(path, key):
-            results.append((wrt.name, 0.0, path))
-            continue
-        table = compute_table(model, hand, wrt, grid, input_hash=key, **params)
-        table.save(path)
-        results.append((wrt.name, time.perf_counter() - t, path))
+        current = not force and is_current(path, key)
+        jobs.append(None if current else (model, hand, wrt, grid, str(path), key, params))
+    results: list[tuple[str, float, Path]] = [
+        (w.name, 0.0, table_path(out_dir, w.name)) for w in wrts
+    ]
+    todo = [i for i, job in enumerate(jobs) if job is not None]
+    if executor is None or len(todo) < 2:
+        for i, (wrt, job) in enumerate(zip(wrts, jobs, strict=True)):
+            if progress_callback is not None:
+                progress_callback(i, total, wrt.name)
+            if job is not None:
+                results[i] = _table_job(job)
+    else:
+        done = total - len(todo)
+        if progress_callback is not None:
+            progress_callback(done, total, wrts[todo[0]].name)
+        for k, result in executor.map_unordered(_table_job, [jobs[i] for i in todo]):
+            results[todo[k]] = result
+            done += 1
+            if progress_callback is not None and done < total:
+                progress_callback(done, total, result[0])
     if progress_callback is not None:
         progress_callback(total, total, "")
     return results
+
+
+def _table_job(job: tuple[Any, ...]) -> tuple[str, float, Path]:
+    """Compute and save one table (``precompute_all``'s unit of work, picklable)."""
+    model, hand, wrt, grid, path, key, params = job
+    t = time.perf_counter()
+    compute_table(model, hand, wrt, grid, input_hash=key, **params).save(path)
+    return wrt.name, time.perf_counter() - t, Path(path)
 
 
 def table_params(**params: Any) -> dict[str, Any]:
