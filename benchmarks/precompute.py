@@ -31,3 +31,28 @@ def precompute_wrt() -> float:
     for w in wrts:
         compute_table(model, hand, w, grid)
     return (time.perf_counter() - t) / len(wrts)
+
+
+@figure("precompute_wrt_parallel", "s", repeat=1)
+def precompute_wrt_parallel() -> float:
+    """Wall seconds per WRT for the same three tables through ``precompute_all`` with the local executor's 2 workers (start-up included)."""  # noqa: E501
+    import tempfile
+
+    from manip_plugins.executors.local import LocalExecutor
+    from manip_plugins.hands.barrett import BarrettHand
+    from manipcli.config import WRTConfig
+    from manipcli.objects.model import load_model
+    from manipcli.tactile.grid import LOW_UNCERTAINTY, GridSpec
+    from manipcli.tactile.precompute import precompute_all
+    from manipcli.tactile.wrt import info_wrts, reorient_wrt, sweep_wrt
+
+    hand = BarrettHand()
+    model = load_model(REPO / "objects" / "box")
+    grid = GridSpec.from_uncertainty(LOW_UNCERTAINTY, (31, 31, 25), model.symmetry_order)
+    info = info_wrts(model, hand, WRTConfig(finger_clearance=0.005))[:1]
+    wrts = [*info, sweep_wrt(model, hand), reorient_wrt(model, hand)]
+    model.sdf()  # built before the clock starts, as in precompute_wrt
+    with tempfile.TemporaryDirectory() as out, LocalExecutor(workers=2) as executor:
+        t = time.perf_counter()
+        precompute_all(model, hand, wrts, grid, out, force=True, executor=executor)
+        return (time.perf_counter() - t) / len(wrts)

@@ -102,3 +102,22 @@ def risk_map_goal() -> float:
     belief = _setup()[0]
     region = GoalRegion(0.01, 0.01, math.radians(10), math.pi)
     return _median_ms(lambda: risk(belief, region), n=50)
+
+
+@figure("belief_update_memory", "MB", repeat=1)
+def belief_update_memory() -> float:
+    """Peak memory allocated during one belief update on 31×31×25 (tracemalloc, warm caches)."""
+    import tracemalloc
+
+    from manipcli.tactile.belief import update
+
+    belief, action, obs, table, sdf = _setup()
+    update(belief, action, obs, table, sdf)  # the sampler's planes and the geometry cache
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        start = tracemalloc.get_traced_memory()[0]
+        update(belief, action, obs, table, sdf)
+        return (tracemalloc.get_traced_memory()[1] - start) / 1e6
+    finally:
+        tracemalloc.stop()

@@ -456,7 +456,7 @@ def compute_table(
     for b in np.unique(label):
         members = np.nonzero(label == b)[0]
         dc = 0.5 * (D[members].min(0) + D[members].max(0))
-        blocks.append((dc, float(np.linalg.norm(D[members] - dc, axis=1).max()), members))
+        blocks.append((dc, float(np.linalg.norm(D[members] - dc, axis=1).max()), b))
     for ti, theta in enumerate(uniq):
         c, s = math.cos(theta), math.sin(theta)
         # est frame -> true object frame: R(-θ) (p - d)
@@ -494,8 +494,9 @@ def compute_table(
                 continue
             Pr = P[near] @ R_inv.T  # rotated into the object's orientation; shifts follow
             limit = max(tol + 2.0 * disp[min(j + 1, K - 1)], 0.02)
-            for dc, r, members in blocks:
-                sel = idx[np.isin(idx, members, assume_unique=True)] if len(blocks) > 1 else idx
+            idx_label = label[idx]
+            for dc, r, lab in blocks:
+                sel = idx[idx_label == lab] if len(blocks) > 1 else idx
                 if len(sel) == 0:
                     continue
                 s0 = field.shifted(Pr, (R_inv[:2, :2] @ dc)[None])[0]
