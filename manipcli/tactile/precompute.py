@@ -49,6 +49,7 @@ import numpy as np
 
 from manipcli.tactile.grid import GridSpec
 from manipcli.tactile.table import ObservationTable, is_current, table_input_hash
+from manipcli.tactile.transition import _one_blas_thread
 from manipcli.tactile.wrt import WRT, interpolate_path, open_joints
 from manipcli.transforms import inv
 
@@ -457,139 +458,141 @@ def compute_table(
         members = np.nonzero(label == b)[0]
         dc = 0.5 * (D[members].min(0) + D[members].max(0))
         blocks.append((dc, float(np.linalg.norm(D[members] - dc, axis=1).max()), b))
-    for ti, theta in enumerate(uniq):
-        c, s = math.cos(theta), math.sin(theta)
-        # est frame -> true object frame: R(-θ) (p - d)
-        R_inv = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
+    # small products: BLAS threads would only wait for cores here
+    with _one_blas_thread():
+        for ti, theta in enumerate(uniq):
+            c, s = math.cos(theta), math.sin(theta)
+            # est frame -> true object frame: R(-θ) (p - d)
+            R_inv = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
 
-        def to_obj(p: np.ndarray, d: np.ndarray, R_inv: np.ndarray = R_inv) -> np.ndarray:
-            shape = np.broadcast_shapes(p.shape[:-1], d.shape[:-1])
-            q = np.empty((*shape, 3), np.float32)
-            q[..., :2] = p[..., :2] - d
-            q[..., 2] = p[..., 2]
-            return q @ R_inv.T
+            def to_obj(p: np.ndarray, d: np.ndarray, R_inv: np.ndarray = R_inv) -> np.ndarray:
+                shape = np.broadcast_shapes(p.shape[:-1], d.shape[:-1])
+                q = np.empty((*shape, 3), np.float32)
+                q[..., :2] = p[..., :2] - d
+                q[..., 2] = p[..., 2]
+                return q @ R_inv.T
 
-        Dr = D @ R_inv[:2, :2].T  # the offsets in the same rotated frame
-        lattice_offsets = lattice.offsets(Dr)
-        mins = np.full((n, K), np.inf, np.float32)
-        running = np.zeros(n, np.float32)
-        active = np.ones(n, bool)
-        # lower bound of each offset's clearance at the previous sample (sphere tracing:
-        # the field is 1-Lipschitz and no hand point moves more than disp[j] per sample)
-        bound = np.full(n, pad, np.float32)
-        for j in range(K):
-            P = P_path[j]
-            near = (
-                (np.hypot(P[:, 0], P[:, 1]) <= near_xy)
-                & (P[:, 2] >= zlo - pad)
-                & (P[:, 2] <= zhi + pad)
-            )
-            if not near.any():
-                bound[:] = pad
-                continue
-            bound -= disp[j]
-            idx = np.nonzero(active & (bound <= contact_margin))[0]
-            mins[:, j] = np.maximum(bound, 0.0)
-            if len(idx) == 0:
-                continue
-            Pr = P[near] @ R_inv.T  # rotated into the object's orientation; shifts follow
-            limit = max(tol + 2.0 * disp[min(j + 1, K - 1)], 0.02)
-            idx_label = label[idx]
-            for dc, r, lab in blocks:
-                sel = idx[idx_label == lab] if len(blocks) > 1 else idx
-                if len(sel) == 0:
+            Dr = D @ R_inv[:2, :2].T  # the offsets in the same rotated frame
+            lattice_offsets = lattice.offsets(Dr)
+            mins = np.full((n, K), np.inf, np.float32)
+            running = np.zeros(n, np.float32)
+            active = np.ones(n, bool)
+            # lower bound of each offset's clearance at the previous sample (sphere tracing:
+            # the field is 1-Lipschitz and no hand point moves more than disp[j] per sample)
+            bound = np.full(n, pad, np.float32)
+            for j in range(K):
+                P = P_path[j]
+                near = (
+                    (np.hypot(P[:, 0], P[:, 1]) <= near_xy)
+                    & (P[:, 2] >= zlo - pad)
+                    & (P[:, 2] <= zhi + pad)
+                )
+                if not near.any():
+                    bound[:] = pad
                     continue
-                s0 = field.shifted(Pr, (R_inv[:2, :2] @ dc)[None])[0]
-                # points farther than ``limit`` from every offset's object in the block are
-                # left out, so the clearance is only known up to it (and up to tol for the
-                # points not near)
-                keep = s0 - r <= limit
-                if not keep.any():
-                    mins[sel, j] = bound[sel] = min(max(float(s0.min()) - r, 0.0), limit, pad)
+                bound -= disp[j]
+                idx = np.nonzero(active & (bound <= contact_margin))[0]
+                mins[:, j] = np.maximum(bound, 0.0)
+                if len(idx) == 0:
                     continue
-                sd = None
-                if len(sel) >= _Lattice.Q**2 // 2:  # else the table costs more than it saves
-                    sd = lattice.min_reads(Pr[keep], tuple(o[sel] for o in lattice_offsets))
-                if sd is None:
-                    sd = field.shifted(Pr[keep], Dr[sel]).min(axis=1)
-                mins[sel, j] = sd
-                bound[sel] = np.minimum(sd, min(limit, pad))
-                running[sel] = np.maximum(running[sel], -sd)
-                capped = sel[running[sel] >= depth_cap]
-                active[capped] = False
-                mins[capped, j + 1 :] = -depth_cap
-        depth = np.minimum(np.maximum.accumulate(np.maximum(-mins, 0.0), axis=1), depth_cap)
-        out["depth"][ti] = depth
+                Pr = P[near] @ R_inv.T  # rotated into the object's orientation; shifts follow
+                limit = max(tol + 2.0 * disp[min(j + 1, K - 1)], 0.02)
+                idx_label = label[idx]
+                for dc, r, lab in blocks:
+                    sel = idx[idx_label == lab] if len(blocks) > 1 else idx
+                    if len(sel) == 0:
+                        continue
+                    s0 = field.shifted(Pr, (R_inv[:2, :2] @ dc)[None])[0]
+                    # points farther than ``limit`` from every offset's object in the block are
+                    # left out, so the clearance is only known up to it (and up to tol for the
+                    # points not near)
+                    keep = s0 - r <= limit
+                    if not keep.any():
+                        mins[sel, j] = bound[sel] = min(max(float(s0.min()) - r, 0.0), limit, pad)
+                        continue
+                    sd = None
+                    if len(sel) >= _Lattice.Q**2 // 2:  # else the table costs more than it saves
+                        sd = lattice.min_reads(Pr[keep], tuple(o[sel] for o in lattice_offsets))
+                    if sd is None:
+                        sd = field.shifted(Pr[keep], Dr[sel]).min(axis=1)
+                    mins[sel, j] = sd
+                    bound[sel] = np.minimum(sd, min(limit, pad))
+                    running[sel] = np.maximum(running[sel], -sd)
+                    capped = sel[running[sel] >= depth_cap]
+                    active[capped] = False
+                    mins[capped, j + 1 :] = -depth_cap
+            depth = np.minimum(np.maximum.accumulate(np.maximum(-mins, 0.0), axis=1), depth_cap)
+            out["depth"][ti] = depth
 
-        # first contact and the stop pose
-        hit = mins < 0
-        has = hit.any(axis=1)
-        jc = np.argmax(hit, axis=1)
-        u_stop = np.full(n, float(path_u[-1]))
-        e = np.nonzero(has)[0]
-        if len(e):
-            j1 = jc[e]
-            j0 = np.maximum(j1 - 1, 0)
-            clear = np.clip(mins[e, j0], 0.0, disp[j1])
-            pen = -mins[e, j1]
-            frac = np.where(j1 > 0, clear / np.maximum(clear + pen, 1e-12), 0.0)
-            u_stop[e] = path_u[j0] + frac * (path_u[j1] - path_u[j0])
-            out["first"][ti, e] = u_stop[e]
-        T_stop = interpolate_path(poses, u_stop)
-        # hand frame -> true object frame at each offset's stop pose: A p + b
-        A = np.matmul(R_inv[None], T_stop[:, :3, :3].astype(np.float32))
-        b = to_obj(T_stop[:, :3, 3].astype(np.float32), D)
+            # first contact and the stop pose
+            hit = mins < 0
+            has = hit.any(axis=1)
+            jc = np.argmax(hit, axis=1)
+            u_stop = np.full(n, float(path_u[-1]))
+            e = np.nonzero(has)[0]
+            if len(e):
+                j1 = jc[e]
+                j0 = np.maximum(j1 - 1, 0)
+                clear = np.clip(mins[e, j0], 0.0, disp[j1])
+                pen = -mins[e, j1]
+                frac = np.where(j1 > 0, clear / np.maximum(clear + pen, 1e-12), 0.0)
+                u_stop[e] = path_u[j0] + frac * (path_u[j1] - path_u[j0])
+                out["first"][ti, e] = u_stop[e]
+            T_stop = interpolate_path(poses, u_stop)
+            # hand frame -> true object frame at each offset's stop pose: A p + b
+            A = np.matmul(R_inv[None], T_stop[:, :3, :3].astype(np.float32))
+            b = to_obj(T_stop[:, :3, 3].astype(np.float32), D)
 
-        # at the stop pose: the palm, then each finger's closing sweep; per group the
-        # distances of its points at the sample where it stopped (and which sample)
-        everyone = np.arange(n)
-        group_sd: list[np.ndarray] = [field.affine(A, b, palm_pts)]
-        group_k: list[np.ndarray] = [np.zeros(n, np.int64)]
-        group_src: list[np.ndarray] = [palm_pts[None]]
-        for f in range(F):
-            m_f = finger_pts[f].shape[1]
-            stop_sd = np.full((n, m_f), np.inf, np.float32)
-            stop_k = np.zeros(n, np.int64)
-            stopped = np.zeros(n, bool)
-            fdepth = np.zeros(n, np.float32)
-            fbound = np.full(n, -np.inf, np.float32)
-            for k in range(n_close):
-                fbound -= fdisp[f][k]
-                want = np.where(stopped, fdepth < depth_cap, True) & (fbound <= contact_margin)
-                todo = everyone[want]
-                if len(todo) == 0:
-                    continue
-                sd = field.affine(A[todo], b[todo], finger_pts[f][k])
-                mn = sd.min(axis=1)
-                fbound[todo] = mn
-                fdepth[todo] = np.maximum(fdepth[todo], -mn)
-                new = (~stopped[todo]) & (mn <= contact_margin)
-                sel = todo[new]
-                stop_sd[sel] = sd[new]
-                stop_k[sel] = k
-                stopped[sel] = True
-            out["fdepth"][ti, :, f] = np.minimum(fdepth, depth_cap)
-            group_sd.append(stop_sd)
-            group_k.append(stop_k)
-            group_src.append(finger_pts[f])
+            # at the stop pose: the palm, then each finger's closing sweep; per group the
+            # distances of its points at the sample where it stopped (and which sample)
+            everyone = np.arange(n)
+            group_sd: list[np.ndarray] = [field.affine(A, b, palm_pts)]
+            group_k: list[np.ndarray] = [np.zeros(n, np.int64)]
+            group_src: list[np.ndarray] = [palm_pts[None]]
+            for f in range(F):
+                m_f = finger_pts[f].shape[1]
+                stop_sd = np.full((n, m_f), np.inf, np.float32)
+                stop_k = np.zeros(n, np.int64)
+                stopped = np.zeros(n, bool)
+                fdepth = np.zeros(n, np.float32)
+                fbound = np.full(n, -np.inf, np.float32)
+                for k in range(n_close):
+                    fbound -= fdisp[f][k]
+                    want = np.where(stopped, fdepth < depth_cap, True) & (fbound <= contact_margin)
+                    todo = everyone[want]
+                    if len(todo) == 0:
+                        continue
+                    sd = field.affine(A[todo], b[todo], finger_pts[f][k])
+                    mn = sd.min(axis=1)
+                    fbound[todo] = mn
+                    fdepth[todo] = np.maximum(fdepth[todo], -mn)
+                    new = (~stopped[todo]) & (mn <= contact_margin)
+                    sel = todo[new]
+                    stop_sd[sel] = sd[new]
+                    stop_k[sel] = k
+                    stopped[sel] = True
+                out["fdepth"][ti, :, f] = np.minimum(fdepth, depth_cap)
+                group_sd.append(stop_sd)
+                group_k.append(stop_k)
+                group_src.append(finger_pts[f])
 
-        # sensors
-        R_fwd = R_inv.T  # object frame -> est frame rotation
-        for si in range(S):
-            g, cols = prep.sensor_group[si], prep.sensor_cols[si]
-            sd = group_sd[g][:, cols]
-            best = np.argmin(sd, axis=1)
-            val = sd[everyone, best]
-            touch = val <= contact_margin
-            out["touch"][ti, :, si] = touch
-            w = np.nonzero(touch)[0]
-            if len(w):
-                p_hand = group_src[g][group_k[g][w], cols[best[w]]]  # (w, 3)
-                p_obj = np.einsum("wij,wj->wi", A[w], p_hand) + b[w]
-                p = p_obj @ R_fwd.T
-                p[:, :2] += D[w]
-                out["points"][ti, w, si] = p
-                out["normals"][ti, w, si] = field.normal(p_obj) @ R_fwd.T
+            # sensors
+            R_fwd = R_inv.T  # object frame -> est frame rotation
+            for si in range(S):
+                g, cols = prep.sensor_group[si], prep.sensor_cols[si]
+                sd = group_sd[g][:, cols]
+                best = np.argmin(sd, axis=1)
+                val = sd[everyone, best]
+                touch = val <= contact_margin
+                out["touch"][ti, :, si] = touch
+                w = np.nonzero(touch)[0]
+                if len(w):
+                    p_hand = group_src[g][group_k[g][w], cols[best[w]]]  # (w, 3)
+                    p_obj = np.einsum("wij,wj->wi", A[w], p_hand) + b[w]
+                    p = p_obj @ R_fwd.T
+                    p[:, :2] += D[w]
+                    out["points"][ti, w, si] = p
+                    out["normals"][ti, w, si] = field.normal(p_obj) @ R_fwd.T
 
     def full(a: np.ndarray) -> np.ndarray:
         """(len(uniq), nx*ny, ...) -> (nx, ny, nθ, ...) on the grid's θ axis."""
