@@ -24,7 +24,7 @@ from manipcli.tactile.grid import (
     wrap_theta,
 )
 from manipcli.tactile.likelihood import ObservationParams, _evaluate
-from manipcli.tactile.transition import TransitionParams, transition
+from manipcli.tactile.transition import TransitionParams, _one_blas_thread, transition
 
 __all__ = [
     "HIGH_UNCERTAINTY",
@@ -181,8 +181,9 @@ def update(
     Raises ValueError if the observation is impossible under the predicted belief.
     """
     params = params or BeliefParams()
-    predicted = transition(belief, action, observation, params.transition)
-    logl, post = _evaluate(predicted, observation, table, model_sdf, params.observation, True)
+    with _one_blas_thread():  # every product here is small: BLAS threads would only wait
+        predicted = transition(belief, action, observation, params.transition)
+        logl, post = _evaluate(predicted, observation, table, model_sdf, params.observation, True)
     # the posterior in linear space (every factor is at most 1); if that underflowed
     # everywhere (the observation is very unlikely under the prediction), in log space
     if post is not None and float(post.sum()) > 1e-250:

@@ -389,7 +389,9 @@ def _table_depth(table: Any, u: float) -> np.ndarray:
     """
     path_u = np.asarray(table.path_u, dtype=float)
     K = len(path_u)
-    dp = _profile_by_u(table)  # (K, table cells)
+    dp = _profile_by_u(table)  # (K, table cells), or None: then (table cells, K) slices
+    if dp is None:
+        dp = np.asarray(table.depth_profile).reshape(-1, K).T  # a strided view
     j = int(np.searchsorted(path_u, u, side="right")) - 1
     if j < 0:
         return np.zeros(dp.shape[1], np.float32)
@@ -404,20 +406,20 @@ def _table_depth(table: Any, u: float) -> np.ndarray:
 _PROFILES: weakref.WeakKeyDictionary[Any, np.ndarray] = weakref.WeakKeyDictionary()
 
 
-def _profile_by_u(table: Any) -> np.ndarray:
+def _profile_by_u(table: Any) -> np.ndarray | None:
     """(K, table cells) float32: the table's depth profile with u outermost, so that the
-    profile at one u is contiguous (cached per table object when it can be weakly
-    referenced, e.g. an ``ObservationTable``, whose arrays are not modified in place)."""
-    K = len(table.path_u)
-    def build() -> np.ndarray:
-        dp = np.asarray(table.depth_profile, dtype=np.float32).reshape(-1, K)
-        return np.ascontiguousarray(dp.T)
+    profile at one u is contiguous, cached per table object; None for a table that cannot
+    be weakly referenced (a stand-in: copying the whole profile per update costs more than
+    reading two strided slices). An ``ObservationTable``'s arrays are not modified in place.
+    """
     try:
         hit = _PROFILES.get(table)
-    except TypeError:  # not weak-referenceable (a stand-in table): no cache
-        return build()
+    except TypeError:  # not weak-referenceable
+        return None
+    K = len(table.path_u)
     if hit is None or hit.shape[0] != K:
-        hit = build()
+        dp = np.asarray(table.depth_profile, dtype=np.float32).reshape(-1, K)
+        hit = np.ascontiguousarray(dp.T)
         _PROFILES[table] = hit
     return hit
 
@@ -510,30 +512,34 @@ def reading_log_terms(
         extra[r] = (np.hypot(u - uc, v - vc) * fs).astype(np.float32)
         idx[r] = uc * Hy + vc + layer[r] * (Hx * Hy)
     cells = planes.data.reshape(-1, 4).take(idx, axis=0)  # (R, nθ, m, 4)
-    # per reading and θ, the reading's normal in the object frame: cos d_n = cells @ w
+    # per reading and θ, the reading's normal in the object frame: cos d_n = cells @ w,
+    # shrunk by 1e-6 so that float32 unit vectors never give |cos| > 1 (arccos's domain;
+    # the angle then errs by at most 1.5e-3 rad, next to σ of 30° and 90°)
     f32 = np.float32
     w = np.empty((R, nt, 4, 1), f32)
     w[:, :, 0, 0] = 0.0
     w[:, :, 1, 0] = ct * nrm[:, :1] + st * nrm[:, 1:2]
     w[:, :, 2, 0] = -st * nrm[:, :1] + ct * nrm[:, 1:2]
     w[:, :, 3, 0] = nrm[:, 2:3]
-    cos = np.matmul(cells, w)[..., 0]  # (R, nθ, m): a batch of small products, no BLAS
-    value = cells[..., 0] * (np.sqrt(0.5) / np.array(
-        [params.sigma_position[r.kind] for r in readings]
-    )).astype(f32)[:, None, None]  # d_f / (√2 σ_pos)
+    w *= f32(1.0 - 1e-6)
+    angle = np.matmul(cells, w)[..., 0]  # (R, nθ, m): a batch of small products
+    np.arccos(angle, out=angle)
+    np.multiply(angle, angle, out=angle)
+    value = cells[..., 0]  # (R, nθ, m) signed distance, a strided view
     for r in range(R):
-        if r in extra or z_out[r] != 0:
-            sp = params.sigma_position[readings[r].kind]
-            value[r] += f32(math.sqrt(0.5) / sp) * (extra.get(r, f32(0)) + f32(z_out[r]))
-    np.multiply(value, value, out=value)
-    np.clip(cos, f32(-1.0), f32(1.0), out=cos)
-    np.arccos(cos, out=cos)
-    np.multiply(cos, cos, out=cos)
+        if z_out[r] != 0:
+            extra[r] = extra.get(r, f32(0)) + f32(z_out[r])
+    if extra:
+        value = value.copy()
+        for r, e in extra.items():
+            value[r] += e
+    d2 = np.multiply(value, value)
+    # Σ_r d_f²/2σ_pos,r² + d_n²/2σ_ang,r²: two products over the readings
+    sp = np.array([params.sigma_position[r.kind] for r in readings])
     sa = np.array([params.sigma_angle[r.kind] for r in readings])
-    cos *= (0.5 / sa**2).astype(f32)[:, None, None]
-    value += cos
-    total = value.sum(axis=0) if R > 1 else value[0]  # float32: ~1e-7 relative
-    return -total.T.astype(np.float64)
+    total = (0.5 / sp**2).astype(f32) @ d2.reshape(R, -1)
+    total += (0.5 / sa**2).astype(f32) @ angle.reshape(R, -1)
+    return -total.reshape(nt, m).T.astype(np.float64)
 
 
 def log_likelihood(

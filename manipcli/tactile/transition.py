@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
@@ -93,13 +93,16 @@ def blur(p: np.ndarray, grid: GridSpec, sigma: tuple[float, float, float]) -> np
 
 
 _BLAS: list[Any] = []
+_BLAS_DEPTH = [0]  # nesting depth of _one_blas_thread: only the outermost one limits
 
 
-def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
     """BLAS limited to one thread for these tiny products (threadpoolctl, when installed).
 
     On a busy two-core machine OpenBLAS's worker threads made a 0.15 ms blur take 2-15 ms
-    (they spin waiting for cores); one thread is never slower at this size.
+    (they spin waiting for cores); one thread is never slower at this size. Nested uses
+    cost nothing: only the outermost sets (and restores) the limit.
     """
     if not _BLAS:
         try:
@@ -109,7 +112,16 @@ def _one_blas_thread() -> contextlib.AbstractContextManager[Any]:
         except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
             _BLAS.append(None)
     ctl = _BLAS[0]
-    return contextlib.nullcontext() if ctl is None else ctl.limit(limits=1, user_api="blas")
+    outer = _BLAS_DEPTH[0] == 0
+    _BLAS_DEPTH[0] += 1
+    try:
+        if outer and ctl is not None:
+            with ctl.limit(limits=1, user_api="blas"):
+                yield
+        else:
+            yield
+    finally:
+        _BLAS_DEPTH[0] -= 1
 
 
 @lru_cache(maxsize=128)
