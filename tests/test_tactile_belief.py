@@ -453,3 +453,27 @@ def test_update_on_a_wrapping_high_uncertainty_grid(box_sdf):
     assert out.entropy() < b.entropy() - 1.0
     e = relative(out.map_pose(), planar_from_T(T_true))
     assert np.hypot(e[0], e[1]) < 0.015
+
+
+def test_reading_terms_read_the_field_within_a_millimetre_per_axis(box_sdf):
+    from manipcli.tactile.likelihood import cell_geometry, reading_log_terms
+
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY, symmetry_order=2)
+    b = initial_belief(g, (0.2, -0.1, 0.4), LOW_UNCERTAINTY)
+    T_est = T_planar(0.2, -0.1, 0.4)
+    r = reading(T_est, (0.05, 0.01, 0.013), (1, 0, 0))  # on the +x face
+    obs = observation(T_est, [r], arm_contact=True)
+    # the angle's σ so wide that its term vanishes: the term is -d_f² / 2σ_pos²
+    params = ObservationParams(sigma_angle={"fingertip": 1e6, "pad": 1e6})
+    geo = cell_geometry(b, obs, make_table(g))
+    terms = reading_log_terms(geo, np.arange(g.n[0] * g.n[1]), obs, box_sdf, params)
+    d = np.sqrt(-2 * 0.005**2 * terms).ravel()
+    # the reading in the object frame of every cell, read exactly (trilinear)
+    e = geo.offsets(np.arange(g.size))
+    c, s = np.cos(e[:, 2]), np.sin(e[:, 2])
+    q = np.stack([c * (0.05 - e[:, 0]) + s * (0.01 - e[:, 1]),
+                  -s * (0.05 - e[:, 0]) + c * (0.01 - e[:, 1]),
+                  np.full(len(e), 0.013)], axis=1)
+    exact = np.abs(sdf_sampler(box_sdf)(q)[0])
+    err = np.abs(d - exact)
+    assert err.max() < 0.002 and np.median(err) < 0.0007
