@@ -1,8 +1,8 @@
 """Figures of the tactile belief state: one belief update and the risk of the MAP goal grasp.
 
 Both run on the paper's 31×31×25 grid at its low initial uncertainty (1 cm, 1 cm, 3°), with
-a box of 10×6×4 cm, an uninformative observation table (the table's cost is a gather either
-way) and four contact readings (three fingertips, one pad), the way a finger-closing
+a box of 10×6×4 cm, an uninformative ``ObservationTable`` (the table's cost does not depend
+on its values) and four contact readings (three fingertips, one pad), the way a finger-closing
 observation looks. Targets (issue 3): update ≤ 2 ms, risk ≤ 1 ms.
 """
 
@@ -28,6 +28,7 @@ def _setup():
     from manipcli.tactile.belief import LOW_UNCERTAINTY, initial_belief
     from manipcli.tactile.grid import GridSpec
     from manipcli.tactile.likelihood import sdf_sampler
+    from manipcli.tactile.table import ObservationTable
     from manipcli.transforms import T_planar
 
     mesh = trimesh.creation.box(_BOX)
@@ -38,12 +39,18 @@ def _setup():
     origin = np.array([0.5, 0.1, 0.3])
     belief = initial_belief(grid, origin, LOW_UNCERTAINTY)
     K = 40
-    table = SimpleNamespace(
+    n = grid.shape
+    table = ObservationTable(  # as loaded from disk by the decision loop
         wrt="info-0",
         grid=grid,
+        input_hash="benchmark",
         path_u=np.linspace(0.0, 3.0, K),
-        depth_profile=np.zeros((*grid.shape, K), np.float32),
-        finger_depth=np.zeros((*grid.shape, 3), np.float32),
+        first_contact_u=np.full(n, np.inf, np.float32),
+        depth_profile=np.zeros((*n, K), np.float32),
+        sensor_touch=np.zeros((*n, 0), bool),
+        sensor_points=np.zeros((*n, 0, 3), np.float32),
+        sensor_normals=np.zeros((*n, 0, 3), np.float32),
+        finger_depth=np.zeros((*n, 3), np.float32),
     )
     T_est = T_planar(*origin)
     T_true = T_est @ T_planar(0.008, -0.004, math.radians(2))
