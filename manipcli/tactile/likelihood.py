@@ -502,13 +502,14 @@ def reading_log_terms(
         umin, umax, vmin, vmax = iu.min(axis=1), iu.max(axis=1), iv.min(axis=1), iv.max(axis=1)
     base = lu * np.int32(Hy) + lv + (layer.astype(np.int32) * np.int32(Hx * Hy))[:, None]
     idx = base[:, :, None] - tflat[None]  # (R, nθ, m)
-    # readings some of whose cells fall off the padded planes: clipped onto them, and the
-    # distance to them added to the value (as ``Plane.lookup``)
+    # readings some of whose cells fall off the padded planes: clipped onto the field's
+    # box, and the distance to it added to the value (as ``Plane.lookup``)
     off = (lu - umax < 0) | (lu - umin >= Hx) | (lv - vmax < 0) | (lv - vmin >= Hy)
     extra = {}
+    P = planes.pad
     for r in np.flatnonzero(off.any(axis=1)):
         u, v = lu[r][:, None] - iu, lv[r][:, None] - iv
-        uc, vc = np.clip(u, 0, Hx - 1), np.clip(v, 0, Hy - 1)
+        uc, vc = np.clip(u, P, Hx - 1 - P), np.clip(v, P, Hy - 1 - P)
         extra[r] = (np.hypot(u - uc, v - vc) * fs).astype(np.float32)
         idx[r] = uc * Hy + vc + layer[r] * (Hx * Hy)
     cells = planes.data.reshape(-1, 4).take(idx, axis=0)  # (R, nθ, m, 4)
