@@ -381,7 +381,7 @@ def _stay_or_bump(
         stacked = np.empty((2 * nx, ny, nt))
         for half, (k, q) in enumerate(((ks, p), (kb, moved))):
             r = q.reshape(-1, nt) @ k[2].T if nt > 1 else q.reshape(-1, nt)  # θ
-            stacked[half * nx : (half + 1) * nx] = np.matmul(k[1], r.reshape(nx, ny, nt))  # y
+            np.matmul(k[1], r.reshape(nx, ny, nt), out=stacked[half * nx : (half + 1) * nx])  # y
         kx = np.hstack([(1.0 - pb) * ks[0], pb * kb[0]])  # x, and the mixture
         return (kx @ stacked.reshape(2 * nx, -1)).reshape(nx, ny, nt)
 
