@@ -600,7 +600,16 @@ def _evaluate(
     p = belief.p.reshape(-1, nt)
     if not readings:
         return logl, (p * np.exp(logl) if posterior else None)
-    a = p * np.exp(logl)  # an upper bound of each cell's posterior mass
+    # a = b(s′) · G(table terms) bounds each cell's posterior mass (the reading terms are
+    # at most 1). Every cell is within prune_nats of the best when even the least prior
+    # times the least table factor is: then nothing is pruned, and a is not needed apart
+    # from the posterior itself (one exponential)
+    p_min, p_max = float(p.min()), float(p.max())
+    if p_min > 0 and math.log(p_min) + float(logl.min()) >= math.log(p_max) - params.prune_nats:
+        terms = reading_log_terms(geometry, np.arange(len(p)), observation, model_sdf, params)
+        logl += terms
+        return logl, (p * np.exp(logl) if posterior else None)
+    a = p * np.exp(logl)
     top = float(a.max())
     if top > 1e-250 and float(a.min()) >= top * math.exp(-params.prune_nats):
         # every cell is within prune_nats of the best: nothing to prune
