@@ -49,6 +49,7 @@ import numpy as np
 
 from manipcli.tactile.grid import GridSpec
 from manipcli.tactile.table import ObservationTable, is_current, table_input_hash
+from manipcli.tactile.transition import _one_blas_thread
 from manipcli.tactile.wrt import WRT, interpolate_path, open_joints
 from manipcli.transforms import inv
 
@@ -121,22 +122,36 @@ class _Field:
         """Distances of ``A[i] @ p + b[i]`` for every pose i and point p -> (n, m) float32.
 
         A (n, 3, 3), b (n, 3): hand frame -> object frame per pose; pts (m, 3), hand frame.
+        The three coordinates of every pose and point come out of one product
+        (3n, 4) @ (4, m) with the scale to voxels and the origin folded in.
         """
         pts = np.asarray(pts, dtype=np.float32)
-        flat = None
-        for a in range(3):
-            qa = A[:, a, :] @ pts.T + (b[:, a] - self.origin[a])[:, None]
-            qa *= self.inv_res
-            qa += np.float32(0.5)
-            ia = qa.astype(np.int32)
-            np.maximum(ia, 0, out=ia)
-            np.minimum(ia, self.hi[a], out=ia)
-            ia *= self.strides[a]
-            if flat is None:
-                flat = ia
-            else:
-                flat += ia
+        n, m = len(A), len(pts)
+        M = np.empty((3, n, 4), np.float32)
+        M[:, :, :3] = np.transpose(A, (1, 0, 2))
+        M[:, :, 3] = (np.asarray(b, dtype=np.float32) - self.origin).T
+        M *= self.inv_res
+        M[:, :, 3] += np.float32(0.5)
+        ph = np.empty((4, m), np.float32)
+        ph[:3] = pts.T
+        ph[3] = 1.0
+        u = (M.reshape(3 * n, 4) @ ph).reshape(3, n, m)
+        i = u.astype(np.int32)  # u < 0 truncates toward 0: clipped to 0 anyway
+        np.clip(i, 0, self.hi[:, None, None], out=i)
+        flat = i[0] * self.strides[0]
+        flat += i[1] * self.strides[1]
+        flat += i[2]
         return self.flat[flat]
+
+    def lattice(self, reach: Sequence[float]) -> _Lattice:
+        """The field padded by ``reach`` (m) per axis on both sides, for
+        ``_Lattice.min_reads`` (the last one is cached)."""
+        pad = tuple(int(math.ceil(max(r, 0.0) / self.res)) + 1 for r in reach)
+        cache = self.__dict__.setdefault("_lattices", {})
+        if pad not in cache:
+            cache.clear()  # one at a time: they can be large
+            cache[pad] = _Lattice(self, pad)
+        return cache[pad]
 
     def exact(self, p: np.ndarray) -> np.ndarray:
         """(n, 3) -> (n,) trilinear signed distance (``SignedDistanceField.__call__``)."""
@@ -149,6 +164,75 @@ class _Field:
         g = np.stack([self.exact(p + h * e) - self.exact(p - h * e) for e in np.eye(3)], -1)
         norm = np.linalg.norm(g, axis=-1, keepdims=True)
         return (g / np.maximum(norm, 1e-12)).astype(np.float32)
+
+
+class _Lattice:
+    """Nearest reads of a ``_Field`` at many points, each shifted by many x-y offsets.
+
+    The field is padded with its edge values (so reads within the padding equal the
+    field's clipped reads) and an offset d is split once into whole voxels and a fraction
+    rounded to 1/Q voxel, so that the flat index of point p shifted by -d is
+    ``base[class(d), p] - whole(d)``: one table of Q² rows per set of points, one row copy
+    and one subtraction per (offset, point) instead of per-axis arithmetic. The read is
+    then that of ``_Field.shifted`` for an offset moved by at most 1/(2Q) voxel per axis
+    (0.1 mm at 1.7 mm voxels), far below the field's own error.
+    """
+
+    Q = 8
+
+    def __init__(self, field: _Field, pad: tuple[int, int, int]) -> None:
+        n = field.hi + 1
+        v = field.flat.reshape(tuple(int(x) for x in n))
+        self.values = np.pad(v, [(p, p) for p in pad], mode="edge").ravel()
+        self.pad = np.array(pad, dtype=np.int64)
+        shape = n + 2 * self.pad
+        self.hi = shape - 1
+        if self.values.size >= 2**31:
+            raise ValueError("the padded field is too large for int32 indices")
+        self.strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+        self.field = field
+
+    def offsets(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(n, 2) x-y offsets -> whole-voxel part (n, 2) int, its flat index (n,) int32 and
+        the fraction class (n,) int of each (see the class docstring)."""
+        # float32 as ``_Field.shifted``, so that reads on a voxel boundary round alike
+        u = (np.asarray(d, dtype=np.float32) * self.field.inv_res).astype(np.float64)
+        whole = np.floor(u)
+        c = np.rint((u - whole) * self.Q).astype(np.int64)
+        whole = whole.astype(np.int64) + c // self.Q  # a fraction rounded up to 1
+        c %= self.Q
+        flat = (whole[:, 0] * self.strides[0] + whole[:, 1] * self.strides[1]).astype(np.int32)
+        return whole, flat, c[:, 0] * self.Q + c[:, 1]
+
+    def min_reads(
+        self, q: np.ndarray, offsets: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> np.ndarray | None:
+        """min over the points q (m, 3) of the reads at q - (d, 0), for each of the offsets
+        (``offsets(d)``, n of them) -> (n,) float32; None when some read would fall beyond
+        the padding (the caller then uses ``_Field.shifted``)."""
+        whole, dflat, cls = offsets
+        Q = self.Q
+        f = self.field  # float32 as ``_Field.shifted``
+        u = (np.asarray(q, dtype=np.float32) - f.origin) * f.inv_res + np.float32(0.5)
+        iq = np.floor(u)
+        frac = u - iq
+        iq = iq.astype(np.int64) + self.pad
+        # every read is at iq - whole - {0, 1} per x-y axis, iq in z
+        lo = iq[:, :2].min(axis=0) - whole.max(axis=0) - 1
+        hi = iq[:, :2].max(axis=0) - whole.min(axis=0)
+        if (lo < 0).any() or (hi > self.hi[:2]).any():
+            return None
+        if iq[:, 2].min() < 0 or iq[:, 2].max() > self.hi[2]:
+            return None
+        base = (iq @ self.strides).astype(np.int32)  # (m,)
+        steps = np.arange(Q) / Q
+        # floor(u - whole - c/Q) = iq - whole - [frac < c/Q], per axis
+        bx = (frac[None, :, 0] < steps[:, None]) * np.int32(self.strides[0])  # (Q, m)
+        by = (frac[None, :, 1] < steps[:, None]) * np.int32(self.strides[1])
+        table = (base[None, None, :] - bx[:, None, :] - by[None, :, :]).reshape(Q * Q, -1)
+        idx = table.take(cls, axis=0)
+        idx -= dflat[:, None]
+        return self.values.take(idx).min(axis=1)
 
 
 @functools.lru_cache(maxsize=4)
@@ -343,6 +427,16 @@ def compute_table(
     # are "not near": at least pad from the object wherever it is
     pad = 0.04
     near_xy = rho + reach + pad
+    # the lattice reads of the path: points within near_xy (x-y) and pad (z) of the object,
+    # shifted by up to reach
+    lo, hi = model.sdf().bounds
+    lattice = field.lattice(
+        (
+            near_xy + reach - min(-lo[0], hi[0]),
+            near_xy + reach - min(-lo[1], hi[1]),
+            max(lo[2] - (zlo - pad), (zhi + pad) - hi[2]),
+        )
+    )
 
     K, S, F = len(path_u), len(hand.sensors), len(closing)
     n = len(D)
@@ -363,134 +457,142 @@ def compute_table(
     for b in np.unique(label):
         members = np.nonzero(label == b)[0]
         dc = 0.5 * (D[members].min(0) + D[members].max(0))
-        blocks.append((dc, float(np.linalg.norm(D[members] - dc, axis=1).max()), members))
-    for ti, theta in enumerate(uniq):
-        c, s = math.cos(theta), math.sin(theta)
-        # est frame -> true object frame: R(-θ) (p - d)
-        R_inv = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
+        blocks.append((dc, float(np.linalg.norm(D[members] - dc, axis=1).max()), b))
+    # small products: BLAS threads would only wait for cores here
+    with _one_blas_thread():
+        for ti, theta in enumerate(uniq):
+            c, s = math.cos(theta), math.sin(theta)
+            # est frame -> true object frame: R(-θ) (p - d)
+            R_inv = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]], np.float32)
 
-        def to_obj(p: np.ndarray, d: np.ndarray, R_inv: np.ndarray = R_inv) -> np.ndarray:
-            shape = np.broadcast_shapes(p.shape[:-1], d.shape[:-1])
-            q = np.empty((*shape, 3), np.float32)
-            q[..., :2] = p[..., :2] - d
-            q[..., 2] = p[..., 2]
-            return q @ R_inv.T
+            def to_obj(p: np.ndarray, d: np.ndarray, R_inv: np.ndarray = R_inv) -> np.ndarray:
+                shape = np.broadcast_shapes(p.shape[:-1], d.shape[:-1])
+                q = np.empty((*shape, 3), np.float32)
+                q[..., :2] = p[..., :2] - d
+                q[..., 2] = p[..., 2]
+                return q @ R_inv.T
 
-        Dr = D @ R_inv[:2, :2].T  # the offsets in the same rotated frame
-        mins = np.full((n, K), np.inf, np.float32)
-        running = np.zeros(n, np.float32)
-        active = np.ones(n, bool)
-        # lower bound of each offset's clearance at the previous sample (sphere tracing:
-        # the field is 1-Lipschitz and no hand point moves more than disp[j] per sample)
-        bound = np.full(n, pad, np.float32)
-        for j in range(K):
-            P = P_path[j]
-            near = (
-                (np.hypot(P[:, 0], P[:, 1]) <= near_xy)
-                & (P[:, 2] >= zlo - pad)
-                & (P[:, 2] <= zhi + pad)
-            )
-            if not near.any():
-                bound[:] = pad
-                continue
-            bound -= disp[j]
-            idx = np.nonzero(active & (bound <= contact_margin))[0]
-            mins[:, j] = np.maximum(bound, 0.0)
-            if len(idx) == 0:
-                continue
-            Pr = P[near] @ R_inv.T  # rotated into the object's orientation; shifts follow
-            limit = max(tol + 2.0 * disp[min(j + 1, K - 1)], 0.02)
-            for dc, r, members in blocks:
-                sel = idx[np.isin(idx, members, assume_unique=True)] if len(blocks) > 1 else idx
-                if len(sel) == 0:
+            Dr = D @ R_inv[:2, :2].T  # the offsets in the same rotated frame
+            lattice_offsets = lattice.offsets(Dr)
+            mins = np.full((n, K), np.inf, np.float32)
+            running = np.zeros(n, np.float32)
+            active = np.ones(n, bool)
+            # lower bound of each offset's clearance at the previous sample (sphere tracing:
+            # the field is 1-Lipschitz and no hand point moves more than disp[j] per sample)
+            bound = np.full(n, pad, np.float32)
+            for j in range(K):
+                P = P_path[j]
+                near = (
+                    (np.hypot(P[:, 0], P[:, 1]) <= near_xy)
+                    & (P[:, 2] >= zlo - pad)
+                    & (P[:, 2] <= zhi + pad)
+                )
+                if not near.any():
+                    bound[:] = pad
                     continue
-                s0 = field.shifted(Pr, (R_inv[:2, :2] @ dc)[None])[0]
-                # points farther than ``limit`` from every offset's object in the block are
-                # left out, so the clearance is only known up to it (and up to tol for the
-                # points not near)
-                keep = s0 - r <= limit
-                if not keep.any():
-                    mins[sel, j] = bound[sel] = min(max(float(s0.min()) - r, 0.0), limit, pad)
+                bound -= disp[j]
+                idx = np.nonzero(active & (bound <= contact_margin))[0]
+                mins[:, j] = np.maximum(bound, 0.0)
+                if len(idx) == 0:
                     continue
-                sd = field.shifted(Pr[keep], Dr[sel]).min(axis=1)
-                mins[sel, j] = sd
-                bound[sel] = np.minimum(sd, min(limit, pad))
-                running[sel] = np.maximum(running[sel], -sd)
-                capped = sel[running[sel] >= depth_cap]
-                active[capped] = False
-                mins[capped, j + 1 :] = -depth_cap
-        depth = np.minimum(np.maximum.accumulate(np.maximum(-mins, 0.0), axis=1), depth_cap)
-        out["depth"][ti] = depth
+                Pr = P[near] @ R_inv.T  # rotated into the object's orientation; shifts follow
+                limit = max(tol + 2.0 * disp[min(j + 1, K - 1)], 0.02)
+                idx_label = label[idx]
+                for dc, r, lab in blocks:
+                    sel = idx[idx_label == lab] if len(blocks) > 1 else idx
+                    if len(sel) == 0:
+                        continue
+                    s0 = field.shifted(Pr, (R_inv[:2, :2] @ dc)[None])[0]
+                    # points farther than ``limit`` from every offset's object in the block are
+                    # left out, so the clearance is only known up to it (and up to tol for the
+                    # points not near)
+                    keep = s0 - r <= limit
+                    if not keep.any():
+                        mins[sel, j] = bound[sel] = min(max(float(s0.min()) - r, 0.0), limit, pad)
+                        continue
+                    sd = None
+                    if len(sel) >= _Lattice.Q**2 // 2:  # else the table costs more than it saves
+                        sd = lattice.min_reads(Pr[keep], tuple(o[sel] for o in lattice_offsets))
+                    if sd is None:
+                        sd = field.shifted(Pr[keep], Dr[sel]).min(axis=1)
+                    mins[sel, j] = sd
+                    bound[sel] = np.minimum(sd, min(limit, pad))
+                    running[sel] = np.maximum(running[sel], -sd)
+                    capped = sel[running[sel] >= depth_cap]
+                    active[capped] = False
+                    mins[capped, j + 1 :] = -depth_cap
+            depth = np.minimum(np.maximum.accumulate(np.maximum(-mins, 0.0), axis=1), depth_cap)
+            out["depth"][ti] = depth
 
-        # first contact and the stop pose
-        hit = mins < 0
-        has = hit.any(axis=1)
-        jc = np.argmax(hit, axis=1)
-        u_stop = np.full(n, float(path_u[-1]))
-        e = np.nonzero(has)[0]
-        if len(e):
-            j1 = jc[e]
-            j0 = np.maximum(j1 - 1, 0)
-            clear = np.clip(mins[e, j0], 0.0, disp[j1])
-            pen = -mins[e, j1]
-            frac = np.where(j1 > 0, clear / np.maximum(clear + pen, 1e-12), 0.0)
-            u_stop[e] = path_u[j0] + frac * (path_u[j1] - path_u[j0])
-            out["first"][ti, e] = u_stop[e]
-        T_stop = interpolate_path(poses, u_stop)
-        # hand frame -> true object frame at each offset's stop pose: A p + b
-        A = np.matmul(R_inv[None], T_stop[:, :3, :3].astype(np.float32))
-        b = to_obj(T_stop[:, :3, 3].astype(np.float32), D)
+            # first contact and the stop pose
+            hit = mins < 0
+            has = hit.any(axis=1)
+            jc = np.argmax(hit, axis=1)
+            u_stop = np.full(n, float(path_u[-1]))
+            e = np.nonzero(has)[0]
+            if len(e):
+                j1 = jc[e]
+                j0 = np.maximum(j1 - 1, 0)
+                clear = np.clip(mins[e, j0], 0.0, disp[j1])
+                pen = -mins[e, j1]
+                frac = np.where(j1 > 0, clear / np.maximum(clear + pen, 1e-12), 0.0)
+                u_stop[e] = path_u[j0] + frac * (path_u[j1] - path_u[j0])
+                out["first"][ti, e] = u_stop[e]
+            T_stop = interpolate_path(poses, u_stop)
+            # hand frame -> true object frame at each offset's stop pose: A p + b
+            A = np.matmul(R_inv[None], T_stop[:, :3, :3].astype(np.float32))
+            b = to_obj(T_stop[:, :3, 3].astype(np.float32), D)
 
-        # at the stop pose: the palm, then each finger's closing sweep; per group the
-        # distances of its points at the sample where it stopped (and which sample)
-        everyone = np.arange(n)
-        group_sd: list[np.ndarray] = [field.affine(A, b, palm_pts)]
-        group_k: list[np.ndarray] = [np.zeros(n, np.int64)]
-        group_src: list[np.ndarray] = [palm_pts[None]]
-        for f in range(F):
-            m_f = finger_pts[f].shape[1]
-            stop_sd = np.full((n, m_f), np.inf, np.float32)
-            stop_k = np.zeros(n, np.int64)
-            stopped = np.zeros(n, bool)
-            fdepth = np.zeros(n, np.float32)
-            fbound = np.full(n, -np.inf, np.float32)
-            for k in range(n_close):
-                fbound -= fdisp[f][k]
-                want = np.where(stopped, fdepth < depth_cap, True) & (fbound <= contact_margin)
-                todo = everyone[want]
-                if len(todo) == 0:
-                    continue
-                sd = field.affine(A[todo], b[todo], finger_pts[f][k])
-                mn = sd.min(axis=1)
-                fbound[todo] = mn
-                fdepth[todo] = np.maximum(fdepth[todo], -mn)
-                new = (~stopped[todo]) & (mn <= contact_margin)
-                sel = todo[new]
-                stop_sd[sel] = sd[new]
-                stop_k[sel] = k
-                stopped[sel] = True
-            out["fdepth"][ti, :, f] = np.minimum(fdepth, depth_cap)
-            group_sd.append(stop_sd)
-            group_k.append(stop_k)
-            group_src.append(finger_pts[f])
+            # at the stop pose: the palm, then each finger's closing sweep; per group the
+            # distances of its points at the sample where it stopped (and which sample)
+            everyone = np.arange(n)
+            group_sd: list[np.ndarray] = [field.affine(A, b, palm_pts)]
+            group_k: list[np.ndarray] = [np.zeros(n, np.int64)]
+            group_src: list[np.ndarray] = [palm_pts[None]]
+            for f in range(F):
+                m_f = finger_pts[f].shape[1]
+                stop_sd = np.full((n, m_f), np.inf, np.float32)
+                stop_k = np.zeros(n, np.int64)
+                stopped = np.zeros(n, bool)
+                fdepth = np.zeros(n, np.float32)
+                fbound = np.full(n, -np.inf, np.float32)
+                for k in range(n_close):
+                    fbound -= fdisp[f][k]
+                    want = np.where(stopped, fdepth < depth_cap, True) & (fbound <= contact_margin)
+                    todo = everyone[want]
+                    if len(todo) == 0:
+                        continue
+                    sd = field.affine(A[todo], b[todo], finger_pts[f][k])
+                    mn = sd.min(axis=1)
+                    fbound[todo] = mn
+                    fdepth[todo] = np.maximum(fdepth[todo], -mn)
+                    new = (~stopped[todo]) & (mn <= contact_margin)
+                    sel = todo[new]
+                    stop_sd[sel] = sd[new]
+                    stop_k[sel] = k
+                    stopped[sel] = True
+                out["fdepth"][ti, :, f] = np.minimum(fdepth, depth_cap)
+                group_sd.append(stop_sd)
+                group_k.append(stop_k)
+                group_src.append(finger_pts[f])
 
-        # sensors
-        R_fwd = R_inv.T  # object frame -> est frame rotation
-        for si in range(S):
-            g, cols = prep.sensor_group[si], prep.sensor_cols[si]
-            sd = group_sd[g][:, cols]
-            best = np.argmin(sd, axis=1)
-            val = sd[everyone, best]
-            touch = val <= contact_margin
-            out["touch"][ti, :, si] = touch
-            w = np.nonzero(touch)[0]
-            if len(w):
-                p_hand = group_src[g][group_k[g][w], cols[best[w]]]  # (w, 3)
-                p_obj = np.einsum("wij,wj->wi", A[w], p_hand) + b[w]
-                p = p_obj @ R_fwd.T
-                p[:, :2] += D[w]
-                out["points"][ti, w, si] = p
-                out["normals"][ti, w, si] = field.normal(p_obj) @ R_fwd.T
+            # sensors
+            R_fwd = R_inv.T  # object frame -> est frame rotation
+            for si in range(S):
+                g, cols = prep.sensor_group[si], prep.sensor_cols[si]
+                sd = group_sd[g][:, cols]
+                best = np.argmin(sd, axis=1)
+                val = sd[everyone, best]
+                touch = val <= contact_margin
+                out["touch"][ti, :, si] = touch
+                w = np.nonzero(touch)[0]
+                if len(w):
+                    p_hand = group_src[g][group_k[g][w], cols[best[w]]]  # (w, 3)
+                    p_obj = np.einsum("wij,wj->wi", A[w], p_hand) + b[w]
+                    p = p_obj @ R_fwd.T
+                    p[:, :2] += D[w]
+                    out["points"][ti, w, si] = p
+                    out["normals"][ti, w, si] = field.normal(p_obj) @ R_fwd.T
 
     def full(a: np.ndarray) -> np.ndarray:
         """(len(uniq), nx*ny, ...) -> (nx, ny, nθ, ...) on the grid's θ axis."""
@@ -536,31 +638,56 @@ def precompute_all(
     progress_callback: Callable[[int, int, str], None] | None = None,
     *,
     force: bool = False,
+    executor: Any | None = None,
     **params: Any,
 ) -> list[tuple[str, float, Path]]:
     """Compute and save the table of every WRT; [(wrt name, seconds, table path)].
 
     A table already on disk with the same input hash is kept (0 seconds) unless ``force``.
     ``progress_callback(i, total, wrt_name)`` is called before each WRT and once at the end
-    with i == total. ``params`` go to ``compute_table``.
+    with i == total (with an executor: as each table is done, in completion order).
+    ``executor``: an ``Executor`` (``manipcli.extension_points``) that computes the tables
+    in its workers, one WRT per item (a table depends only on its inputs, so the results
+    do not depend on the workers); None computes them here, one after another.
+    ``params`` go to ``compute_table``.
     """
-    results = []
     total = len(wrts)
-    for i, wrt in enumerate(wrts):
-        if progress_callback is not None:
-            progress_callback(i, total, wrt.name)
+    jobs = []
+    for wrt in wrts:
         path = table_path(out_dir, wrt.name)
-        t = time.perf_counter()
         key = _hash_for(model, hand, wrt, grid, params)
-        if not force and is_current(path, key):
-            results.append((wrt.name, 0.0, path))
-            continue
-        table = compute_table(model, hand, wrt, grid, input_hash=key, **params)
-        table.save(path)
-        results.append((wrt.name, time.perf_counter() - t, path))
+        current = not force and is_current(path, key)
+        jobs.append(None if current else (model, hand, wrt, grid, str(path), key, params))
+    results: list[tuple[str, float, Path]] = [
+        (w.name, 0.0, table_path(out_dir, w.name)) for w in wrts
+    ]
+    todo = [i for i, job in enumerate(jobs) if job is not None]
+    if executor is None or len(todo) < 2:
+        for i, (wrt, job) in enumerate(zip(wrts, jobs, strict=True)):
+            if progress_callback is not None:
+                progress_callback(i, total, wrt.name)
+            if job is not None:
+                results[i] = _table_job(job)
+    else:
+        done = total - len(todo)
+        if progress_callback is not None:
+            progress_callback(done, total, wrts[todo[0]].name)
+        for k, result in executor.map_unordered(_table_job, [jobs[i] for i in todo]):
+            results[todo[k]] = result
+            done += 1
+            if progress_callback is not None and done < total:
+                progress_callback(done, total, result[0])
     if progress_callback is not None:
         progress_callback(total, total, "")
     return results
+
+
+def _table_job(job: tuple[Any, ...]) -> tuple[str, float, Path]:
+    """Compute and save one table (``precompute_all``'s unit of work, picklable)."""
+    model, hand, wrt, grid, path, key, params = job
+    t = time.perf_counter()
+    compute_table(model, hand, wrt, grid, input_hash=key, **params).save(path)
+    return wrt.name, time.perf_counter() - t, Path(path)
 
 
 def table_params(**params: Any) -> dict[str, Any]:
