@@ -471,9 +471,39 @@ def test_reading_terms_read_the_field_within_a_millimetre_per_axis(box_sdf):
     # the reading in the object frame of every cell, read exactly (trilinear)
     e = geo.offsets(np.arange(g.size))
     c, s = np.cos(e[:, 2]), np.sin(e[:, 2])
-    q = np.stack([c * (0.05 - e[:, 0]) + s * (0.01 - e[:, 1]),
-                  -s * (0.05 - e[:, 0]) + c * (0.01 - e[:, 1]),
-                  np.full(len(e), 0.013)], axis=1)
+    q = np.stack(
+        [
+            c * (0.05 - e[:, 0]) + s * (0.01 - e[:, 1]),
+            -s * (0.05 - e[:, 0]) + c * (0.01 - e[:, 1]),
+            np.full(len(e), 0.013),
+        ],
+        axis=1,
+    )
     exact = np.abs(sdf_sampler(box_sdf)(q)[0])
     err = np.abs(d - exact)
     assert err.max() < 0.002 and np.median(err) < 0.0007
+
+
+def test_a_reorientation_is_conditioned_on_its_grasp_before_the_turn(box_sdf):
+    """The readings of a reorientation come from its grasp, before the object turns.
+
+    The box is truly 1.2 cm off in x; its grasp's readings on the +x face say so. After a
+    quarter turn about the object's centre the belief must hold that pose turned (1.2 cm
+    off in x, θ + π/2), not a pose that explains the pre-turn readings with the turned box
+    (whose short side would then face +x).
+    """
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY, symmetry_order=2)
+    b = initial_belief(g, np.zeros(3), LOW_UNCERTAINTY)
+    true_offset = np.array([0.012, 0.0, 0.0])
+    readings = face_readings(T_planar(*true_offset))[:2]  # two fingertips on the +x face
+    alpha = math.pi / 2
+    turn = SimpleNamespace(name="reorient+1.57", kind="reorient", rotate=alpha)
+    params = BeliefParams(
+        transition=TransitionParams(reorient_weights=(0.0, 1.0, 0.0), sigma_reorient=(1e-4,) * 3)
+    )
+    obs = observation(np.eye(4), readings, True, 1.5)
+    out = update(b, turn, obs, make_table(g), box_sdf, params)
+    expected = relative(out.origin, true_offset + (0.0, 0.0, alpha))
+    got = out.map_offset()
+    assert np.linalg.norm(got[:2] - expected[:2]) < 0.004, (got, expected)
+    assert abs(got[2] - expected[2]) <= g.step[2] * 1.01

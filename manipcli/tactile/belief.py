@@ -174,7 +174,10 @@ def update(
     ``log_likelihood`` (section 4.3, read from the action's observation table Ω and the
     object's signed distance field ``model_sdf``), and the denominator is the normaliser.
     Computed in log space: log b′ = log L + log b̄ − logsumexp. The returned belief may have
-    a new origin (reorientation WRTs recentre it on the commanded result).
+    a new origin (reorientation WRTs recentre it on the commanded result). A reorientation
+    is the one exception to the order: its readings come from its grasp, taken before the
+    turn, so the belief is conditioned first and turned after (Pr(o | s, a) on the state
+    before the action).
 
     action: the WRT (``.kind``, ``.rotate``); observation: an ``Observation``; table: the
     action's ``ObservationTable`` on the same grid steps as the belief.
@@ -182,20 +185,32 @@ def update(
     """
     params = params or BeliefParams()
     with _one_blas_thread():  # every product here is small: BLAS threads would only wait
+        if getattr(action, "kind", None) == "reorient":
+            # A reorientation's readings come from its grasp, before the turn: they condition
+            # the belief as it was, and the turn (the transition) moves the result.
+            conditioned = _condition(belief, action, observation, table, model_sdf, params)
+            return transition(conditioned, action, observation, params.transition)
         predicted = transition(belief, action, observation, params.transition)
-        logl, post = _evaluate(predicted, observation, table, model_sdf, params.observation, True)
+        return _condition(predicted, action, observation, table, model_sdf, params)
+
+
+def _condition(
+    prior: Belief, action: Any, observation: Any, table: Any, model_sdf: Any, params: BeliefParams
+) -> Belief:
+    """Bayes' rule: ``prior`` times Pr(o | s′, a), normalised."""
+    logl, post = _evaluate(prior, observation, table, model_sdf, params.observation, True)
     # the posterior in linear space (every factor is at most 1); if that underflowed
     # everywhere (the observation is very unlikely under the prediction), in log space
     if post is not None and float(post.sum()) > 1e-250:
-        return predicted.with_p(post.reshape(predicted.p.shape))
+        return prior.with_p(post.reshape(prior.p.shape))
     with np.errstate(divide="ignore"):
-        logp = np.log(predicted.p) + logl.reshape(predicted.p.shape)
+        logp = np.log(prior.p) + logl.reshape(prior.p.shape)
     top = float(np.max(logp))
     if not np.isfinite(top):
         raise ValueError(
             f"the observation of {getattr(action, 'name', action)!r} is impossible under the belief"
         )
-    return predicted.with_p(np.exp(logp - top))
+    return prior.with_p(np.exp(logp - top))
 
 
 def risk(belief: Belief, goal_region: Any) -> float:
