@@ -89,97 +89,132 @@ def _parse_region(text: str):
     return v
 
 
+def _measure_region(inv: Invocation, model, hand_obj, g, period: float, first_index: int):
+    """The measured tolerance of grasp ``g`` (trial records numbered from ``first_index``)."""
+    from pydantic import BaseModel
+
+    from manipcli.executors.run import run_trials
+    from manipcli.grasps.tolerance import estimate_offset, measure_tolerance
+    from manipcli.sim.verify import verify_grasp, verify_payload
+
+    config = hand_obj.config
+    hand_config = config.model_dump(mode="json") if isinstance(config, BaseModel) else {}
+    written = [first_index]
+
+    def run(errors):
+        payloads = [
+            verify_payload(
+                object_name=model.name,
+                object_root=model.root,
+                urdf_file=model.urdf_file,
+                hand_cls=type(hand_obj),
+                hand_config=hand_config,
+                grasp_name=g.name,
+                T_obj_grasp=g.T_obj_grasp,
+                T_obj_pregrasp=g.T_obj_pregrasp,
+                preshape=g.preshape,
+                sim_config=inv.config.sim,
+                record_config=inv.config.record_grasp,
+                T_obj_est=estimate_offset(e),
+                hold_only=True,
+            )
+            for e in errors
+        ]
+        base = written[0]
+        written[0] += len(payloads)
+
+        def keep(i: int, rec: dict) -> None:
+            inv.writer.trial(base + i, {**rec, "error": list(errors[i])}, "manip.GraspVerification")
+
+        with inv.executor() as executor:
+            results = run_trials(
+                verify_grasp,
+                payloads,
+                seed=inv.seed,
+                executor=executor,
+                on_result=keep,
+                progress=not inv.quiet and not inv.json_mode,
+                description=f"goal region of {g.name}",
+            )
+        return [(bool(r["kept"]), r.get("reason")) for r in results]
+
+    return measure_tolerance(run, period), written[0]
+
+
+def _region_size(region, period: float) -> float:
+    """How much pose error a region admits: x·y times the share of the yaw range it covers."""
+    share = 1.0 if period == 0 else min(1.0, 2 * region.theta / period)
+    return region.x * region.y * share
+
+
+def _region_dict(region) -> dict:
+    return {
+        "x": region.x,
+        "y": region.y,
+        "theta": region.theta,
+        "theta_period": region.theta_period,
+    }
+
+
 def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
-    """Measure (``auto``) or set the goal region of the hand's goal grasp; save the database."""
+    """Set the goal grasp's region (x,y,θ), or measure (``auto``) every verified grasp of the
+    hand, give each its region and make the most tolerant one the goal grasp (the hand's
+    first verified grasp, which the tactile system uses); save the database."""
     import dataclasses
 
     from manipcli import library
     from manipcli.grasps.database import GoalRegion, save_database
     from manipcli.tactile.wrt import goal_grasp
 
-    g = goal_grasp(db, hand_obj.name, model.name)
     period = float(model.planar_symmetry_period())
-    measured = None
+    measured: dict[str, dict] = {}
     if text.strip().lower() == "auto":
-        from pydantic import BaseModel
+        mine = [g for g in db.for_hand(hand_obj.name) if g.verified]
+        if not mine:
+            from manipcli.errors import BadInput
 
-        from manipcli.executors.run import run_trials
-        from manipcli.grasps.tolerance import estimate_offset, measure_tolerance
-        from manipcli.sim.verify import verify_grasp, verify_payload
-
-        hand_config = (
-            hand_obj.config.model_dump(mode="json")
-            if isinstance(hand_obj.config, BaseModel)
-            else {}
-        )
-        written = [0]
-
-        def run(errors):
-            payloads = [
-                verify_payload(
-                    object_name=model.name,
-                    object_root=model.root,
-                    urdf_file=model.urdf_file,
-                    hand_cls=type(hand_obj),
-                    hand_config=hand_config,
-                    grasp_name=g.name,
-                    T_obj_grasp=g.T_obj_grasp,
-                    T_obj_pregrasp=g.T_obj_pregrasp,
-                    preshape=g.preshape,
-                    sim_config=inv.config.sim,
-                    record_config=inv.config.record_grasp,
-                    T_obj_est=estimate_offset(e),
-                    hold_only=True,
-                )
-                for e in errors
-            ]
-            base = written[0]
-            written[0] += len(payloads)
-
-            def keep(i: int, rec: dict) -> None:
-                rec = {**rec, "error": list(errors[i])}
-                inv.writer.trial(base + i, rec, "manip.GraspVerification")
-
-            with inv.executor() as executor:
-                results = run_trials(
-                    verify_grasp,
-                    payloads,
-                    seed=inv.seed,
-                    executor=executor,
-                    on_result=keep,
-                    progress=not inv.quiet and not inv.json_mode,
-                    description=f"goal region of {g.name}",
-                )
-            return [(bool(r["kept"]), r.get("reason")) for r in results]
-
-        measured = measure_tolerance(run, period)
-        region = measured.region
+            raise BadInput(
+                f"object '{model.name}' has no verified grasp for the hand '{hand_obj.name}'",
+                f"record one with `manip record-grasp {model.name} --hand {hand_obj.name} "
+                "--sample 20 --verify`",
+            )
+        regions, index = {}, 0
+        for g in mine:
+            tolerance, index = _measure_region(inv, model, hand_obj, g, period, index)
+            regions[g.name] = tolerance.region
+            measured[g.name] = tolerance.summary()
+        best = max(mine, key=lambda g: _region_size(regions[g.name], period))
+        updated = [
+            dataclasses.replace(g, goal_region=regions[g.name]) if g.name in regions else g
+            for g in db.grasps
+        ]
+        # the most tolerant grasp goes first: it becomes the hand's goal grasp
+        db.grasps = sorted(updated, key=lambda g: g.name != best.name)
+        chosen = best.name
     else:
         x, y, theta = _parse_region(text)
         region = GoalRegion(
             x=x, y=y, theta=theta if period > 0 else 3.141592653589793, theta_period=period
         )
-    updated = dataclasses.replace(g, goal_region=region)
-    db.grasps = [updated if other is g else other for other in db.grasps]
+        g = goal_grasp(db, hand_obj.name, model.name)
+        db.grasps = [dataclasses.replace(o, goal_region=region) if o is g else o for o in db.grasps]
+        chosen = g.name
+    goal = goal_grasp(db, hand_obj.name, model.name)
     out_path = library.grasps_write_path(model.name, inv.resolved)
     save_database(db, out_path)
     inv.artifact(out_path)
+    r = goal.goal_region
     inv.show(
-        f"goal region of {model.name}/{g.name} ({hand_obj.name}): ±{region.x * 100:.1f} cm, "
-        f"±{region.y * 100:.1f} cm, ±{region.theta:.2f} rad"
-        + (f" (measured with {len(measured.tried)} verifications)" if measured else "")
+        f"goal grasp of {model.name} ({hand_obj.name}): {chosen}, region ±{r.x * 100:.1f} cm, "
+        f"±{r.y * 100:.1f} cm, ±{r.theta:.2f} rad"
+        + (f" (the most tolerant of {len(measured)} measured)" if measured else "")
     )
     return {
         "object": model.name,
         "hand": hand_obj.name,
-        "grasp": g.name,
-        "goal_region": {
-            "x": region.x,
-            "y": region.y,
-            "theta": region.theta,
-            "theta_period": region.theta_period,
-        },
-        "measured": None if measured is None else measured.summary(),
+        "grasp": chosen,
+        "goal_region": _region_dict(r),
+        "measured": measured or None,
         "database": str(out_path),
     }
 
@@ -218,8 +253,9 @@ def record_grasp(
     goal_region: str | None = typer.Option(
         None,
         "--goal-region",
-        help="Set the goal region of the hand's goal grasp (its first verified one): 'auto' "
-        "measures the pose error it tolerates in pybullet, or x,y,θ half-widths (m, m, rad).",
+        help="Goal regions: 'auto' measures the pose error each verified grasp of the hand "
+        "tolerates in pybullet and makes the most tolerant one the goal grasp; x,y,θ "
+        "half-widths (m, m, rad) set the goal grasp's region by hand.",
     ),
 ) -> dict:
     from manipcli import library, plugins
