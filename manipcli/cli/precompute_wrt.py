@@ -25,8 +25,8 @@ def parse_grid(text: str) -> tuple[int, int, int]:
     return n  # type: ignore[return-value]
 
 
-def parse_extent(text: str) -> tuple[float, float, float]:
-    """``"0.15,0.15,1.57"`` (half-ranges: m, m, rad) → a tuple; ``BadInput`` otherwise."""
+def parse_positive_triple(text: str, option: str, what: str, example: str):
+    """``"a,b,c"`` → three positive finite floats; ``BadInput`` naming ``option`` otherwise."""
     import math
 
     from manipcli.errors import BadInput
@@ -36,11 +36,15 @@ def parse_extent(text: str) -> tuple[float, float, float]:
     except ValueError:
         v = ()
     if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
-        raise BadInput(
-            f"--extent '{text}' is not three positive half-ranges x,y,θ (m, m, rad)",
-            "write e.g. --extent 0.15,0.15,1.57",
-        )
-    return v  # type: ignore[return-value]
+        raise BadInput(f"{option} '{text}' is not {what}", f"write e.g. {option} {example}")
+    return v
+
+
+def parse_extent(text: str) -> tuple[float, float, float]:
+    """``"0.15,0.15,1.57"`` (half-ranges: m, m, rad) → a tuple; ``BadInput`` otherwise."""
+    return parse_positive_triple(
+        text, "--extent", "three positive half-ranges x,y,θ (m, m, rad)", "0.15,0.15,1.57"
+    )
 
 
 def tactile_inputs(inv: Invocation, obj: str, hand: str):

@@ -11,24 +11,18 @@ NAMED_UNCERTAINTY = ("low", "high")
 
 def parse_uncertainty(text: str) -> tuple[float, float, float]:
     """``low`` | ``high`` | ``σx,σy,σθ`` (m, m, rad) → σ; ``BadInput`` otherwise."""
-    import math
-
-    from manipcli.errors import BadInput
+    from manipcli.cli.precompute_wrt import parse_positive_triple
     from manipcli.tactile.grid import HIGH_UNCERTAINTY, LOW_UNCERTAINTY
 
     named = {"low": LOW_UNCERTAINTY, "high": HIGH_UNCERTAINTY}
     if text.strip().lower() in named:
         return tuple(named[text.strip().lower()])  # type: ignore[return-value]
-    try:
-        v = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        v = ()
-    if len(v) != 3 or not all(math.isfinite(x) and x > 0 for x in v):
-        raise BadInput(
-            f"--uncertainty '{text}' is not low, high or three positive σx,σy,σθ (m, m, rad)",
-            "write e.g. --uncertainty high or --uncertainty 0.02,0.02,0.2",
-        )
-    return v  # type: ignore[return-value]
+    return parse_positive_triple(
+        text,
+        "--uncertainty",
+        "low, high or three positive σx,σy,σθ (m, m, rad)",
+        "high or --uncertainty 0.02,0.02,0.2",
+    )
 
 
 def summarise(records: list[dict], level: float = 0.9) -> dict:

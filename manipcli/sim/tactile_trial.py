@@ -153,9 +153,7 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     params = BeliefParams(observation)
     goal_region = GoalRegion(**p["goal_region"])
     sdf = sdf_sampler(model.sdf())
-    space = build_space(
-        tables, belief0, sigma=tuple(p["sigma"]), observation=params.observation
-    )
+    space = build_space(tables, belief0, sigma=tuple(p["sigma"]), observation=params.observation)
     ctx = DecisionContext(
         wrts=wrts,
         tables=tables,
@@ -234,7 +232,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
         goal = ctx.wrts[ctx.goal]
         state = hand.spawn(world, goal.T_world_home)
 
-        def execute(wrt: Any, T_est: np.ndarray):
+        def execute(wrt: Any, T_est: np.ndarray, before_close: Any = None):
             return execute_wrt(
                 world,
                 hand,
@@ -246,6 +244,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
                 speed=p["speed"],
                 only_object=True,
                 guard=p["guard"],
+                before_close=before_close,
             )
 
         def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
@@ -254,19 +253,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
             def look() -> None:  # judging only: where the object is as the fingers close
                 arrived["T"] = world.body_pose(body)
 
-            obs = execute_wrt(
-                world,
-                hand,
-                state,
-                wrt,
-                T_est,
-                body,
-                rng,
-                speed=p["speed"],
-                only_object=True,
-                guard=p["guard"],
-                before_close=look,
-            )
+            obs = execute(wrt, T_est, before_close=look)
             T_true = arrived["T"]
             # the true object's pose error as the grasp sees it: the hand, where it
             # stopped (φ), relative to the object, against the goal grasp's pose
