@@ -177,6 +177,75 @@ class TactileConfig(Section):
     wrt: WRTConfig = WRTConfig()
 
 
+class BinConfig(Section):
+    """The bin that blind grasps pick from (post-grasp system)."""
+
+    count: int = Field(6, ge=1, le=40, description="Objects dropped into the bin per trial.")
+    inner_size: list[float] = Field(
+        [0.22, 0.18], description="Inner size x, y of the bin (m); walls and floor are static."
+    )
+    wall_height: float = Field(0.06, gt=0, description="Height of the bin's walls (m).")
+    settle_seconds: float = Field(
+        1.0, gt=0, description="Longest the dropped objects get to come to rest (s)."
+    )
+
+
+class BlindGraspConfig(Section):
+    """The scripted open-loop grasp from the bin (post-grasp system)."""
+
+    region: list[float] = Field(
+        [0.05, 0.04],
+        description="Half-ranges x, y (m) of the random grasp point around the bin centre.",
+    )
+    start_height: float = Field(0.17, gt=0, description="Palm height where the descent starts (m).")
+    grasp_height: float = Field(0.09, gt=0, description="Palm height where the hand closes (m).")
+    lift_height: float = Field(0.13, gt=0, description="How far the hand lifts after closing (m).")
+    speed: float = Field(0.4, gt=0, description="Speed of the descent and the lift (m/s).")
+    close_seconds: float = Field(
+        0.8, gt=0, description="Longest wait for the closing fingers to stop (s)."
+    )
+    hold_seconds: float = Field(
+        0.2, gt=0, description="Still hold after the lift, before judging what is held (s)."
+    )
+    held_margin: float = Field(
+        0.03, ge=0, description="An object is held when its centre is this far above the walls (m)."
+    )
+    max_attempts: int = Field(
+        6, ge=1, description="collect task: grasps tried in one bin until one object is held."
+    )
+    settle_seconds: float = Field(
+        0.1, ge=0, description="Physics after moving the held object to a task's start (s)."
+    )
+
+
+class CollectConfig(Section):
+    """``manip collect``: blind grasps and perturbed or predicted task trials."""
+
+    hand: str = Field("simple-hand", description="Hand plugin that grasps from the bin.")
+    object: str = Field("marker", description="Object model that fills the bin.")
+    bin: BinConfig = BinConfig()
+    grasp: BlindGraspConfig = BlindGraspConfig()
+    timestep: float = Field(
+        1.0 / 120.0,
+        gt=0,
+        description="Physics step of collection trials (s); coarser than sim.timestep for speed.",
+    )
+    solver_iterations: int = Field(
+        20, ge=1, description="Constraint solver iterations per step in collection trials."
+    )
+    axis_height: float = Field(
+        0.015,
+        gt=0,
+        description="The actions' assumed height of the object's axis above the palm (m).",
+    )
+
+
+class PostGraspConfig(Section):
+    """The post-grasp statistical framework (collect, fit-sensing, fit-task)."""
+
+    collect: CollectConfig = CollectConfig()
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -190,6 +259,7 @@ class ManipConfig(Section):
     model_object: ModelObjectConfig = ModelObjectConfig()
     record_grasp: RecordGraspConfig = RecordGraspConfig()
     tactile: TactileConfig = TactileConfig()
+    postgrasp: PostGraspConfig = PostGraspConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

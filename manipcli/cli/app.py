@@ -25,6 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.precompute_wrt",
         "Generate an object's WRTs and precompute their observation tables.",
     ),
+    "collect": (
+        "manipcli.cli.collect",
+        "Collect post-grasp data: blind grasps from a bin, perturbed or predicted task trials.",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",

@@ -1,0 +1,351 @@
+"""Post-grasp data collection in simulation: blind bin grasps and task executions.
+
+Trial functions for the executors (picklable, top level, plain-data payloads, every
+random draw from ``trial.rng()``):
+
+- ``grasp_trial``: a fresh bin of objects (``manipcli.sim.bin_scene``), one blind
+  open-loop grasp, and the record of ``manip collect grasps``;
+- ``task_trial``: grasps from a fresh bin until exactly one object is held (at most
+  ``max_attempts`` grasps, the later ones in the same bin, as the paper's robot did),
+  chooses p (x + ε, or the predictor's best action from z), runs the task plugin's
+  action a_p and lets physics judge it.
+
+The blind grasp (paper, section 6: "an open-loop grasping strategy that singulates a
+marker out of the bin approximately one third of the time"): the open hand, fingers
+down, yawed uniformly at random, above a uniformly random point of the bin's central
+region; it descends to ``grasp_height`` (palm face above the floor), closes, lifts by
+``lift_height`` and holds still. An object counts as held when its centre of mass is
+above the walls by ``held_margin`` and within reach of the hand: ground truth judges,
+and it labels the trial; the record's z is what the encoders read.
+
+Before ``Task.execute`` the trial adds to the task's scene dict: ``"object"`` (the held
+body), ``"axis"`` (its ``ObjectAxis``), ``"axis_height"`` (the action's assumed height of
+the axis above the palm, m) and ``"settle_seconds"``; the built-in tasks move the object
+there with ``manipcli.sim.tasks.transfer``.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+from typing import Any
+
+import numpy as np
+
+from manipcli.config import SimConfig
+from manipcli.executors.trials import Trial
+from manipcli.postgrasp.collect import ObjectAxis, in_hand_state, perturb
+from manipcli.transforms import inv, rot_x, rot_z
+
+
+def load_class(kind: str, name: str, target: str | None) -> type:
+    """A plugin class by entry-point name, or by ``module:qualname`` in a bare worker."""
+    from manipcli import plugins
+    from manipcli.errors import BadInput
+
+    try:
+        return plugins.plugin_class(kind, name)
+    except BadInput:
+        if not target:
+            raise
+        module, _, qualname = target.partition(":")
+        obj: Any = importlib.import_module(module)
+        for part in qualname.split("."):
+            obj = getattr(obj, part)
+        return obj
+
+
+def class_target(cls: type) -> str:
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def collect_payload(
+    *,
+    model: Any,
+    hand_cls: type,
+    hand_config: dict[str, Any],
+    collect: Any,
+    sim: SimConfig,
+    task_cls: type | None = None,
+    task_config: dict[str, Any] | None = None,
+    perturb: tuple[float, float] | None = None,
+    policy: str = "perturb",
+    sensing_model: str | None = None,
+    task_model: str | None = None,
+) -> dict[str, Any]:
+    """The plain-data payload shared by every trial of one ``manip collect`` run.
+
+    ``model``: the ``ObjectModel``; ``collect``: the ``CollectConfig``; the physics runs
+    with ``sim`` but ``collect.timestep`` and ``collect.solver_iterations``.
+    """
+    from manipcli.postgrasp.collect import object_axis
+
+    axis = object_axis(model.center_of_mass, model.inertia, np.asarray(model.mesh().vertices))
+    sim_used = sim.model_copy(
+        update={"timestep": collect.timestep, "solver_iterations": collect.solver_iterations}
+    )
+    out: dict[str, Any] = {
+        "object": model.name,
+        "object_urdf": str(model.urdf_path),
+        "axis": {
+            "point": list(axis.point),
+            "direction": list(axis.direction),
+            "lo": axis.lo,
+            "hi": axis.hi,
+            "radius": axis.radius,
+        },
+        "hand": hand_cls.name,
+        "hand_target": class_target(hand_cls),
+        "hand_config": dict(hand_config),
+        "sim": sim_used.model_dump(mode="json"),
+        "bin": collect.bin.model_dump(mode="json"),
+        "grasp": collect.grasp.model_dump(mode="json"),
+        "axis_height": collect.axis_height,
+        "policy": policy,
+    }
+    if task_cls is not None:
+        out.update(
+            {
+                "task": task_cls.name,
+                "task_target": class_target(task_cls),
+                "task_config": dict(task_config or {}),
+                "perturb": list(perturb) if perturb is not None else None,
+                "sensing_model": sensing_model,
+                "task_model": task_model,
+            }
+        )
+    return out
+
+
+def _hand(payload: dict, rng: np.random.Generator) -> Any:
+    cls = load_class("hands", payload["hand"], payload.get("hand_target"))
+    config = cls.Config.model_validate(payload["hand_config"])
+    try:
+        return cls(config, rng=rng)
+    except TypeError:  # a hand without encoder noise takes no generator
+        return cls(config)
+
+
+def _encoders(hand: Any, world: Any, state: Any, rng: np.random.Generator) -> np.ndarray:
+    try:
+        return np.asarray(hand.encoders(world, state, rng=rng), dtype=float)
+    except TypeError:
+        return np.asarray(hand.encoders(world, state), dtype=float)
+
+
+def _axis(payload: dict) -> ObjectAxis:
+    a = payload["axis"]
+    return ObjectAxis(tuple(a["point"]), tuple(a["direction"]), a["lo"], a["hi"], a["radius"])
+
+
+def _world(payload: dict) -> Any:
+    from manipcli.sim.world import World
+
+    return World(SimConfig.model_validate(payload["sim"]))
+
+
+def _bin(world: Any, payload: dict, rng: np.random.Generator) -> Any:
+    from manipcli.sim.bin_scene import BinSpec, build_bin
+
+    b = payload["bin"]
+    spec = BinSpec(
+        urdf=payload["object_urdf"],
+        count=int(b["count"]),
+        inner_size=tuple(b["inner_size"]),
+        wall_height=float(b["wall_height"]),
+        half_length=float(payload["axis"]["hi"] - payload["axis"]["lo"]) / 2,
+        settle_seconds=float(b["settle_seconds"]),
+    )
+    return build_bin(world, spec, rng)
+
+
+def _T_down(x: float, y: float, yaw: float, z: float) -> np.ndarray:
+    """Hand pose with the approach (+z) pointing down, at palm height ``z``."""
+    T = np.eye(4)
+    T[:3, :3] = rot_z(yaw) @ rot_x(np.pi)
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def held_objects(world: Any, hand_state: Any, objects: list[int], payload: dict) -> list[int]:
+    """Objects above the walls by ``held_margin`` and near the hand (ground truth)."""
+    g = payload["grasp"]
+    top = float(payload["bin"]["wall_height"]) + float(g["held_margin"])
+    T_hand = world.body_pose(hand_state.body)
+    out = []
+    for b in objects:
+        T = world.body_pose(b)
+        if T[2, 3] > top and np.linalg.norm(T[:3, 3] - T_hand[:3, 3]) < 0.2:
+            out.append(b)
+    return out
+
+
+def blind_grasp(
+    world: Any, hand: Any, scene: Any, payload: dict, rng: np.random.Generator, state: Any = None
+) -> tuple[Any, list[int]]:
+    """One open-loop grasp from the bin; (hand state, held objects). Spawns the hand
+    on the first call (``state`` None); later calls reuse it."""
+    from manipcli.sim.hand_motion import move_linear, wait_fingers
+
+    g = payload["grasp"]
+    hx, hy = g["region"]
+    x, y = rng.uniform(-1.0, 1.0, size=2) * np.array([hx, hy])
+    yaw = rng.uniform(0.0, np.pi)
+    start = float(g["start_height"])
+    T_above = _T_down(x, y, yaw, start)
+    if state is None:
+        state = hand.spawn(world, T_above)
+    else:
+        world.set_body_pose(state.body, T_above)
+        hand.move_to(world, state, T_above)
+    hand.open(world, state)
+    wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]))
+    speed = float(g["speed"])
+    move_linear(world, hand, state, _T_down(x, y, yaw, float(g["grasp_height"])), speed=speed)
+    hand.close(world, state)
+    wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]))
+    T_lift = _T_down(x, y, yaw, float(g["grasp_height"]) + float(g["lift_height"]))
+    move_linear(world, hand, state, T_lift, speed=speed)
+    world.step(world.steps_for(float(g["hold_seconds"])))
+    return state, held_objects(world, state, scene.objects, payload)
+
+
+def _state_record(world: Any, hand: Any, state: Any, body: int, axis: ObjectAxis) -> dict:
+    T_hand_obj = inv(hand.pose(world, state)) @ world.body_pose(body)
+    return in_hand_state(T_hand_obj, axis)
+
+
+def _failure(n_held: int) -> str | None:
+    if n_held == 1:
+        return None
+    return "empty" if n_held == 0 else "multiple"
+
+
+def grasp_trial(trial: Trial) -> dict[str, Any]:
+    """One blind grasp from a fresh bin: the record of ``manip collect grasps``.
+
+    ``{"held", "n_held", "z", "x", "failure", "s", "height", "tilt", "settled",
+    "sim_seconds"}``: z the encoders (always read), x (r, θ) only when exactly one
+    object is held (failure then None; otherwise "empty" or "multiple").
+    """
+    rng = trial.rng()
+    payload = trial.payload
+    axis = _axis(payload)
+    hand = _hand(payload, rng)
+    with _world(payload) as world:
+        scene = _bin(world, payload, rng)
+        state, held = blind_grasp(world, hand, scene, payload, rng)
+        z = _encoders(hand, world, state, rng)
+        out: dict[str, Any] = {
+            "held": len(held) == 1,
+            "n_held": len(held),
+            "z": [float(v) for v in z],
+            "x": None,
+            "failure": _failure(len(held)),
+            "s": None,
+            "height": None,
+            "tilt": None,
+            "settled": bool(scene.settled),
+        }
+        if len(held) == 1:
+            st = _state_record(world, hand, state, held[0], axis)
+            out.update({k: st[k] for k in ("x", "s", "height", "tilt")})
+        out["sim_seconds"] = round(world.time, 4)
+    return out
+
+
+# ------------------------------------------------------------------------------ tasks
+
+
+@functools.lru_cache(maxsize=4)
+def _predictor(sensing: str, task: str) -> Any:
+    from pathlib import Path
+
+    from manipcli.postgrasp.action import ActionPredictor
+
+    return ActionPredictor.load(Path(sensing), Path(task))
+
+
+def task_trial(trial: Trial) -> dict[str, Any]:
+    """Grasp one object, choose p, execute the task's a_p, judge: ``manip collect task``.
+
+    ``{"task", "held", "n_held", "attempts", "z", "x", "p", "eps", "success", "policy",
+    "predicted", "failure", "s", "height", "tilt", "sim_seconds"}`` (contract in
+    docs/post-grasp.md). success is None when no single object could be grasped.
+    """
+    from manipcli.sim.bin_scene import settle
+
+    rng = trial.rng()
+    payload = trial.payload
+    axis = _axis(payload)
+    hand = _hand(payload, rng)
+    task_cls = load_class("tasks", payload["task"], payload.get("task_target"))
+    task = task_cls(task_cls.Config.model_validate(payload["task_config"]))
+    policy = payload["policy"]
+    out: dict[str, Any] = {
+        "task": payload["task"],
+        "held": False,
+        "n_held": 0,
+        "attempts": 0,
+        "z": None,
+        "x": None,
+        "p": None,
+        "eps": None,
+        "success": None,
+        "policy": policy,
+        "predicted": None,
+        "failure": None,
+        "s": None,
+        "height": None,
+        "tilt": None,
+    }
+    with _world(payload) as world:
+        scene = _bin(world, payload, rng)
+        state = None
+        held: list[int] = []
+        for attempt in range(1, int(payload["grasp"]["max_attempts"]) + 1):
+            out["attempts"] = attempt
+            state, held = blind_grasp(world, hand, scene, payload, rng, state)
+            if len(held) == 1:
+                break
+            hand.open(world, state)  # let go over the bin and try again
+            settle(world, scene.objects, 0.5)
+        out["n_held"] = len(held)
+        z = _encoders(hand, world, state, rng)
+        out["z"] = [float(v) for v in z]
+        if len(held) != 1:
+            out["failure"] = f"no single object held in {out['attempts']} grasps"
+            out["sim_seconds"] = round(world.time, 4)
+            return out
+        body = held[0]
+        out["held"] = True
+        st = _state_record(world, hand, state, body, axis)
+        out.update({k: st[k] for k in ("x", "s", "height", "tilt")})
+        x = np.asarray(st["x"], dtype=float)
+        # the rest of the bin plays no part in the task
+        for other in scene.objects:
+            if other != body:
+                world.remove_body(other)
+        if policy == "predicted":
+            choice = _predictor(payload["sensing_model"], payload["task_model"]).predict(z)
+            from manipcli.postgrasp.state import canonical, difference
+
+            p = canonical(np.asarray(choice.p, dtype=float))
+            eps = difference(p, x)
+            out["predicted"] = float(choice.probability)
+        else:
+            p, eps = perturb(x, tuple(payload["perturb"]), rng)
+        out["p"] = [float(v) for v in p]
+        out["eps"] = [float(v) for v in eps]
+
+        fixtures = task.build_scene(world, rng)
+        fixtures["object"] = body
+        fixtures["axis"] = axis
+        fixtures["axis_height"] = float(payload["axis_height"])
+        fixtures["settle_seconds"] = float(payload["grasp"]["settle_seconds"])
+        task.execute(world, hand, state, fixtures, p)
+        out["success"] = bool(task.succeeded(world, fixtures))
+        if not out["success"]:
+            out["failure"] = fixtures.get("outcome") or "task failed"
+        out["sim_seconds"] = round(world.time, 4)
+    return out

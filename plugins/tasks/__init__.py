@@ -1,0 +1,1 @@
+"""Built-in post-grasp tasks (manip.tasks entry points): place, drop, insert."""
