@@ -246,6 +246,41 @@ class PostGraspConfig(Section):
     collect: CollectConfig = CollectConfig()
 
 
+class FitConfig(Section):
+    """``manip fit-sensing`` and ``manip fit-task``: the post-grasp statistical models."""
+
+    models_dir: Path = Field(
+        Path("models"), description="Default folder of fitted models (sensing, task-<T>)."
+    )
+    grid: str = Field(
+        "81x90", description="Posterior grid NRxNTHETA over r (symmetric about 0) and θ (period π)."
+    )
+    holdout: float = Field(
+        0.2, ge=0, lt=1, description="Fraction of held grasps kept out of the fit to evaluate it."
+    )
+    min_grasps: int = Field(30, ge=8, description="Fewest held grasps fit-sensing accepts.")
+    min_trials: int = Field(30, ge=4, description="Fewest perturbed task trials fit-task accepts.")
+    topology: Literal["mobius", "cylinder"] = Field(
+        "mobius",
+        description="State space of x = (r, θ) when the runs do not record it "
+        "(mobius: (r, θ) is (-r, θ + π)).",
+    )
+    gp_optimise: int = Field(
+        200, ge=10, description="Points per sensing GP used to fit its hyperparameters."
+    )
+    task_gp_optimise: int = Field(
+        600, ge=10, description="Trials used to fit the hyperparameters of the φ(ε) GP."
+    )
+    gp_max_train: int = Field(1500, ge=10, description="At most this many points per GP solve.")
+    variance_floor: float = Field(
+        0.01, gt=0, description="σ² floor as a fraction of a sensor's mean squared residual."
+    )
+    kde_grid: int = Field(256, ge=16, description="Bins per axis of Botev's bandwidth selector.")
+    std_curve_points: int = Field(
+        8, ge=1, description="Points of fit-task's predictive std vs number of trials curve."
+    )
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -260,6 +295,7 @@ class ManipConfig(Section):
     record_grasp: RecordGraspConfig = RecordGraspConfig()
     tactile: TactileConfig = TactileConfig()
     postgrasp: PostGraspConfig = PostGraspConfig()
+    fit: FitConfig = FitConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

@@ -29,6 +29,14 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.collect",
         "Collect post-grasp data: blind grasps from a bin, perturbed or predicted task trials.",
     ),
+    "fit-sensing": (
+        "manipcli.cli.fit_sensing",
+        "Fit P(x), the GP likelihood P(z|x) and the posterior grid from collect-grasps runs.",
+    ),
+    "fit-task": (
+        "manipcli.cli.fit_task",
+        "Fit a task's requirements φ(ε) by a GP from perturbed collect-task runs.",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",

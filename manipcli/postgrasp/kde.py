@@ -304,9 +304,8 @@ class BotevKDE(BaseEstimator):
         return out / (len(self.X_fit_) * 2 * math.pi * h[0] * h[1])
 
     def score_samples(self, X: np.ndarray) -> np.ndarray:
-        """log P(x) at X (n, 2) → (n,) float (scikit-learn's name)."""
-        with np.errstate(divide="ignore"):
-            return np.log(self.density(X))
+        """log P(x) at X (n, 2) → (n,) float (scikit-learn's name; ≥ log 1e-300, finite)."""
+        return np.log(np.maximum(self.density(X), 1e-300))
 
     def grid_density(self, r: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """P(x) on the grid r (nr,) × θ (nθ,) → (nr, nθ) float, by one matrix product."""

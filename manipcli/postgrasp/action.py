@@ -1,0 +1,114 @@
+"""Choosing the action: P(a_p = 1 | z) for every p by the convolution of Eq. 6.
+
+Paper section 3.3. With ε = p - x (the contract's and the data's convention; the paper
+writes both signs) Eq. 5/6 read
+
+    P(a_p = 1 | z) ≈ Σ_ij φ(ε_ij) P(p - ε_ij | z) ΔA
+
+over a grid of ε with the posterior grid's own steps, so P(a|z) for all p at once is a
+2-D convolution of the posterior's cell masses with φ sampled on the ε grid: r is padded
+with zeros (no mass outside the grid), θ wraps. On a Möbius strip the wrapped columns are
+mirrored in r (the symmetric r grid makes that an index flip) and, because ε is measured
+with p written near x (``state.difference``, as the collected data are), they meet φ
+mirrored in ε_r: two FFT convolutions per grasp. The best action is the p of highest
+P(a_p = 1 | z); the caller aborts below a threshold of its choosing
+(``ActionChoice.abort`` uses the predictor's).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.signal
+
+
+@dataclass(frozen=True, eq=False)
+class ActionChoice:
+    """The decision for one grasp."""
+
+    p: np.ndarray  # (2,) best action's state parameter (r, θ), canonical
+    probability: float  # its predicted P(a_p = 1 | z)
+    grid_p: np.ndarray  # (m, 2) every action on the grid
+    grid_prob: np.ndarray  # (m,) P(a_p = 1 | z) for each
+    abort: bool  # probability below the predictor's abort threshold
+
+
+class ActionPredictor:
+    """A sensing model and a task model combined (paper Fig. 1)."""
+
+    def __init__(self, sensing, task, abort_threshold: float = 0.0):
+        self.sensing = sensing
+        self.task = task
+        self.abort_threshold = float(abort_threshold)
+        s = sensing
+        dr = float(s.r_grid_[1] - s.r_grid_[0])
+        dt = float(s.theta_grid_[1] - s.theta_grid_[0])
+        nt = len(s.theta_grid_)
+        self.half = (
+            int(math.floor(task.extent_[0] / dr + 1e-9)),
+            min(int(math.floor(task.extent_[1] / dt + 1e-9)), nt // 2 - 1),
+        )
+        i = np.arange(-self.half[0], self.half[0] + 1) * dr
+        j = np.arange(-self.half[1], self.half[1] + 1) * dt
+        ii, jj = np.meshgrid(i, j, indexing="ij")
+        self.eps_grid = np.stack([ii, jj], axis=-1)  # (2I+1, 2J+1, 2)
+        self.phi_grid = task.predict(self.eps_grid.reshape(-1, 2)).reshape(ii.shape)
+        rr, tt = np.meshgrid(s.r_grid_, s.theta_grid_, indexing="ij")
+        self.grid_p = np.stack([rr.ravel(), tt.ravel()], axis=1)
+        self._mobius = s.topology == "mobius"
+
+    @classmethod
+    def load(
+        cls, sensing_model: Path | str, task_model: Path | str, abort_threshold: float = 0.0
+    ) -> ActionPredictor:
+        """From the folders written by ``fit-sensing`` and ``fit-task`` (validated)."""
+        from manipcli.postgrasp.io import load_sensing, load_task
+
+        sensing, _ = load_sensing(sensing_model)
+        task, _ = load_task(task_model)
+        return cls(sensing, task, abort_threshold)
+
+    def action_probabilities(self, z: np.ndarray) -> np.ndarray:
+        """P(a_p = 1 | z) on the posterior grid: z (S,) → (nr, nθ) float."""
+        return self.convolve(self.sensing.posterior(np.asarray(z, dtype=float)))
+
+    def convolve(self, mass: np.ndarray) -> np.ndarray:
+        """Σ_x φ(ε(p, x)) mass(x) for cell masses (nr, nθ) → (nr, nθ), ε = p - x.
+
+        ε(p, x) is ``state.difference`` (the data's convention): x as it is, p written near
+        it. Without a wrap between them that is Σ_ε φ(ε) mass(p - ε), a convolution. Across
+        the wrap of a Möbius strip, p written near x is (-p_r, p_θ ± π), so the wrapped part
+        of the posterior (mirrored in r) meets φ mirrored in ε_r: a second convolution.
+        """
+        ni, nj = self.half
+        if nj == 0:
+            padded = np.pad(mass, ((ni, ni), (0, 0)))
+            return np.clip(scipy.signal.fftconvolve(padded, self.phi_grid, mode="valid"), 0, 1)
+        head, tail = mass[:, :nj], mass[:, -nj:]
+        zeros = np.zeros_like(mass)
+        if not self._mobius:
+            padded = np.pad(np.concatenate([tail, mass, head], axis=1), ((ni, ni), (0, 0)))
+            return np.clip(scipy.signal.fftconvolve(padded, self.phi_grid, mode="valid"), 0, 1)
+        # crossing the θ wrap negates r: on the symmetric r grid an index flip
+        inner = np.pad(np.concatenate([0 * tail, mass, 0 * head], axis=1), ((ni, ni), (0, 0)))
+        outer = np.concatenate([tail[::-1], zeros, head[::-1]], axis=1)
+        outer = np.pad(outer, ((ni, ni), (0, 0)))
+        out = scipy.signal.fftconvolve(inner, self.phi_grid, mode="valid")
+        out += scipy.signal.fftconvolve(outer, self.phi_grid[::-1], mode="valid")
+        return np.clip(out, 0.0, 1.0)  # FFT round-off only
+
+    def predict(self, z: np.ndarray) -> ActionChoice:
+        """The best action for readings z (S,) and P(a_p = 1 | z) for every p."""
+        prob = self.action_probabilities(z)
+        k = int(np.argmax(prob))
+        best = float(prob.ravel()[k])
+        return ActionChoice(
+            p=self.grid_p[k].copy(),
+            probability=best,
+            grid_p=self.grid_p,
+            grid_prob=prob.ravel(),
+            abort=best < self.abort_threshold,
+        )

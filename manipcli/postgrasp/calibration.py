@@ -1,0 +1,152 @@
+"""Calibration of predicted success and the precision–recall of thresholding (paper Fig. 6).
+
+Pure functions of (predicted probability, outcome) arrays, for ``manip analyse``:
+
+- ``calibration_bins``: grasps grouped by predicted probability; per bin the mean
+  prediction, the observed success rate and its 95% binomial interval (Wilson by default,
+  Clopper–Pearson on request): Fig. 6 top;
+- ``expected_calibration_error``: Σ_b (n_b / n) |observed_b - predicted_b|;
+- ``threshold_curve``: executing only grasps predicted at or above a rising threshold,
+  the success rate among the kept against the fraction kept: Fig. 6 bottom.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.stats
+
+
+def wilson_interval(successes, trials, confidence: float = 0.95):
+    """Wilson score interval of a binomial proportion; arrays broadcast. (lo, hi)."""
+    k = np.asarray(successes, dtype=float)
+    n = np.asarray(trials, dtype=float)
+    zq = scipy.stats.norm.ppf(0.5 + confidence / 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = k / n
+        denom = 1 + zq**2 / n
+        centre = (p + zq**2 / (2 * n)) / denom
+        half = zq * np.sqrt(p * (1 - p) / n + zq**2 / (4 * n**2)) / denom
+    lo = np.where(n > 0, np.clip(centre - half, 0, 1), 0.0)
+    hi = np.where(n > 0, np.clip(centre + half, 0, 1), 1.0)
+    return lo, hi
+
+
+def clopper_pearson_interval(successes, trials, confidence: float = 0.95):
+    """Exact (Clopper–Pearson) interval of a binomial proportion; arrays broadcast."""
+    k = np.asarray(successes, dtype=float)
+    n = np.asarray(trials, dtype=float)
+    a = 1 - confidence
+    with np.errstate(invalid="ignore"):
+        lo = np.where(k > 0, scipy.stats.beta.ppf(a / 2, k, n - k + 1), 0.0)
+        hi = np.where(k < n, scipy.stats.beta.ppf(1 - a / 2, k + 1, n - k), 1.0)
+    lo = np.where(n > 0, lo, 0.0)
+    hi = np.where(n > 0, hi, 1.0)
+    return lo, hi
+
+
+def _check(predicted, outcome) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(predicted, dtype=float).ravel()
+    y = np.asarray(outcome, dtype=float).ravel()
+    if p.shape != y.shape:
+        raise ValueError(f"predicted {p.shape} and outcome {y.shape} differ in length")
+    if np.any((p < 0) | (p > 1)) or np.any((y != 0) & (y != 1)):
+        raise ValueError("predicted must lie in [0, 1] and outcomes be 0/1")
+    return p, y
+
+
+def calibration_bins(
+    predicted,
+    outcome,
+    n_bins: int = 10,
+    *,
+    confidence: float = 0.95,
+    method: str = "wilson",
+) -> dict[str, np.ndarray]:
+    """Equal-width bins of predicted probability over [0, 1].
+
+    predicted (n,) in [0, 1], outcome (n,) 0/1. Returns arrays of length n_bins: ``edges``
+    (n_bins + 1,), ``count``, ``successes``, ``predicted`` (mean prediction, nan if empty),
+    ``observed`` (success rate, nan if empty), ``lo``, ``hi`` (the interval).
+    """
+    p, y = _check(predicted, outcome)
+    edges = np.linspace(0.0, 1.0, n_bins + 1)
+    idx = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, n_bins - 1)
+    count = np.bincount(idx, minlength=n_bins).astype(float)
+    succ = np.bincount(idx, weights=y, minlength=n_bins)
+    psum = np.bincount(idx, weights=p, minlength=n_bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_p = np.where(count > 0, psum / count, np.nan)
+        observed = np.where(count > 0, succ / count, np.nan)
+    if method == "wilson":
+        lo, hi = wilson_interval(succ, count, confidence)
+    elif method == "clopper-pearson":
+        lo, hi = clopper_pearson_interval(succ, count, confidence)
+    else:
+        raise ValueError(f"method must be 'wilson' or 'clopper-pearson', not {method!r}")
+    return {
+        "edges": edges,
+        "count": count.astype(int),
+        "successes": succ.astype(int),
+        "predicted": mean_p,
+        "observed": observed,
+        "lo": lo,
+        "hi": hi,
+    }
+
+
+def expected_calibration_error(predicted, outcome, n_bins: int = 10) -> float:
+    """ECE = Σ_b (n_b / n) |observed_b - mean predicted_b| over equal-width bins."""
+    p, y = _check(predicted, outcome)
+    if len(p) == 0:
+        return float("nan")
+    b = calibration_bins(p, y, n_bins)
+    used = b["count"] > 0
+    return float(
+        np.sum(b["count"][used] * np.abs(b["observed"][used] - b["predicted"][used])) / len(p)
+    )
+
+
+def threshold_curve(predicted, outcome) -> dict[str, np.ndarray]:
+    """Success rate of the grasps kept against the fraction kept, as the threshold rises.
+
+    Keeping the grasps with predicted ≥ t for every distinct predicted value t (ascending).
+    Returns ``threshold`` (k,), ``kept`` (fraction of grasps kept), ``success_rate``
+    (precision among the kept), ``recall`` (fraction of all successes kept), ``n_kept``.
+    The first point keeps everything (the base success rate).
+    """
+    p, y = _check(predicted, outcome)
+    order = np.argsort(-p, kind="stable")
+    ps, ys = p[order], y[order]
+    # keep-everything-at-or-above: cumulative sums from the top, at the last index of ties
+    last = np.r_[np.nonzero(np.diff(ps))[0], len(ps) - 1] if len(ps) else np.array([], int)
+    n_kept = last + 1
+    succ = np.cumsum(ys)[last] if len(ps) else np.array([])
+    total = max(float(y.sum()), 1.0)
+    out = {
+        "threshold": ps[last][::-1],
+        "kept": (n_kept / max(len(p), 1))[::-1],
+        "success_rate": (succ / n_kept)[::-1],
+        "recall": (succ / total)[::-1],
+        "n_kept": n_kept[::-1],
+    }
+    return out
+
+
+def summary(predicted, outcome, n_bins: int = 10) -> dict:
+    """JSON-ready figures for one task: ECE, bins, the threshold curve, base success rate."""
+    p, y = _check(predicted, outcome)
+    bins = calibration_bins(p, y, n_bins)
+    curve = threshold_curve(p, y)
+
+    def clean(a):
+        return [None if (isinstance(v, float) and math.isnan(v)) else v for v in a.tolist()]
+
+    return {
+        "n": int(len(p)),
+        "success_rate": float(y.mean()) if len(y) else float("nan"),
+        "ece": expected_calibration_error(p, y, n_bins),
+        "bins": {k: clean(np.asarray(v, dtype=float)) for k, v in bins.items()},
+        "curve": {k: np.asarray(v).tolist() for k, v in curve.items()},
+    }

@@ -1,0 +1,253 @@
+"""Post-grasp statistics: GP likelihood, posterior coverage, φ(ε), Eq. 6, model files, calibration.
+
+Synthetic data come from a known generative model (manipcli.postgrasp.synthetic) so the
+fitted models can be judged against the truth.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from manipcli.errors import BadInput
+from manipcli.postgrasp import calibration as cal
+from manipcli.postgrasp import synthetic as syn
+from manipcli.postgrasp.action import ActionPredictor
+from manipcli.postgrasp.gp import fit_gp
+from manipcli.postgrasp.io import load_sensing, load_task, save_sensing, save_task
+from manipcli.postgrasp.sensing import SensingModel, evaluate
+from manipcli.postgrasp.state import canonical, difference, features
+from manipcli.postgrasp.task_model import TaskModel
+
+
+@pytest.fixture(scope="module")
+def sensing():
+    """A sensing model fitted on 600 synthetic grasps, and 300 fresh test grasps."""
+    rng = np.random.default_rng(11)
+    X = syn.sample_states(600, rng)
+    Z = syn.sample_readings(X, rng)
+    Xt = syn.sample_states(300, rng)
+    Zt = syn.sample_readings(Xt, rng)
+    model = SensingModel(grid=(61, 60), random_state=1).fit(X, Z)
+    return model, Xt, Zt
+
+
+@pytest.fixture(scope="module")
+def task():
+    rng = np.random.default_rng(12)
+    recs = syn.task_records(700, rng)
+    eps = np.array([r["eps"] for r in recs])
+    y = np.array([r["success"] for r in recs])
+    return TaskModel(random_state=2).fit(eps, y), eps, y
+
+
+# -- state space ----------------------------------------------------------------------------
+
+
+def test_mobius_identification():
+    x = np.array([[0.01, 1.5], [0.004, -1.2]])
+    other = x + [0.0, math.pi]
+    other[:, 0] *= -1  # (r, θ) ≡ (-r, θ + π)
+    np.testing.assert_allclose(canonical(other), canonical(x), atol=1e-12)
+    np.testing.assert_allclose(features(other), features(x), atol=1e-12)
+    # ε across the wrap: p just past +π/2 written canonically is the same ε as written raw
+    p_raw = np.array([[0.006, math.pi / 2 + 0.05]])
+    xx = np.array([[0.005, math.pi / 2 - 0.05]])
+    np.testing.assert_allclose(difference(canonical(p_raw), xx), [[0.001, 0.1]], atol=1e-12)
+
+
+# -- GP -------------------------------------------------------------------------------------
+
+
+def test_gp_arrays_predict_like_scikit_learn():
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    rng = np.random.default_rng(0)
+    F = rng.normal(size=(120, 3))
+    y = np.sin(F[:, 0]) + 0.3 * F[:, 1] ** 2 + 0.1 * rng.normal(size=120)
+    gp = fit_gp(F, y, rng, n_optimise=120, max_train=120)
+    kernel = ConstantKernel(gp.constant) * RBF(gp.length_scale) + WhiteKernel(gp.noise)
+    ref = GaussianProcessRegressor(kernel, optimizer=None)
+    S = (F - gp.feat_mean) / gp.feat_scale
+    ref.fit(S, (y - gp.y_mean) / gp.y_std)
+    Q = rng.normal(size=(50, 3))
+    mean, std = gp.predict(Q, return_std=True)
+    ref_mean, ref_std = ref.predict((Q - gp.feat_mean) / gp.feat_scale, return_std=True)
+    np.testing.assert_allclose(mean, ref_mean * gp.y_std + gp.y_mean, rtol=1e-6, atol=1e-8)
+    # sklearn's std includes the white noise; ours is the latent function's
+    np.testing.assert_allclose(std**2, (ref_std**2 - gp.noise) * gp.y_std**2, rtol=1e-5, atol=1e-8)
+    # and it learned the function, not the noise
+    assert np.sqrt(np.mean((mean - (np.sin(Q[:, 0]) + 0.3 * Q[:, 1] ** 2)) ** 2)) < 0.2
+
+
+# -- sensing ---------------------------------------------------------------------------------
+
+
+def test_likelihood_recovers_the_generative_model(sensing):
+    model, Xt, Zt = sensing
+    mu, var = model.likelihood_params(Xt)
+    true_mu, true_sd = syn.sensor_mean(Xt), syn.sensor_std(Xt)
+    # μ within a fifth of the noise, σ within 20% for most states
+    assert np.sqrt(np.mean((mu - true_mu) ** 2)) < 0.2 * true_sd.mean()
+    ratio = np.sqrt(var) / true_sd
+    assert 0.85 < np.median(ratio) < 1.15
+    assert np.mean(np.abs(ratio - 1) < 0.3) > 0.8
+    true_ll = -0.5 * (((Zt - true_mu) / true_sd) ** 2 + np.log(2 * np.pi * true_sd**2)).sum(1)
+    assert model.log_likelihood(Zt, Xt).mean() > true_ll.mean() - 0.4
+
+
+def test_posterior_covers_the_true_state_as_often_as_it_claims(sensing):
+    model, Xt, Zt = sensing
+    ev = evaluate(model, Xt, Zt)
+    # 300 test grasps: binomial sd 0.029 at 0.5 and 0.017 at 0.9
+    assert 0.40 <= ev["coverage50"] <= 0.60, ev
+    assert 0.83 <= ev["coverage90"] <= 0.96, ev
+    assert ev["cells50"] >= 6  # the region is resolved by the grid, so this is not luck
+    # and the posterior is informative: the MAP lands near the truth
+    assert ev["map_error_r"] < 0.003 and ev["map_error_theta"] < 0.15
+    # a posterior grid is a distribution
+    post = model.posterior(Zt[0])
+    assert post.shape == (61, 60) and abs(post.sum() - 1) < 1e-9 and post.min() >= 0
+
+
+def test_model_folder_round_trip_and_validation(sensing, task, tmp_path):
+    model, Xt, Zt = sensing
+    path = save_sensing(model, tmp_path / "sensing", input_hash="abc", info={"note": 1})
+    meta = json.loads((path / "model.json").read_text())
+    assert meta["schema_version"] == 1 and meta["kind"] == "sensing"
+    assert meta["input_hash"] == "abc" and meta["hyperparameters"]["grid"] == [61, 60]
+    loaded, _ = load_sensing(path)
+    np.testing.assert_allclose(loaded.posterior(Zt[3]), model.posterior(Zt[3]), rtol=1e-12)
+    np.testing.assert_allclose(
+        loaded.log_likelihood(Zt, Xt), model.log_likelihood(Zt, Xt), rtol=1e-12
+    )
+    # a task folder is not a sensing model, and arrays that changed are refused
+    tpath = save_task(task[0], tmp_path / "task", input_hash="def")
+    with pytest.raises(BadInput, match="kind 'task'"):
+        load_sensing(tpath)
+    t2, _ = load_task(tpath)
+    g = task[0].box_grid()
+    np.testing.assert_allclose(t2.predict(g), task[0].predict(g), rtol=1e-12)
+    (path / "arrays.npz").write_bytes((tpath / "arrays.npz").read_bytes())
+    with pytest.raises(BadInput, match="does not match"):
+        load_sensing(path)
+    with pytest.raises(BadInput, match="not a sensing model"):
+        load_sensing(tmp_path / "nothing")
+
+
+# -- task requirements -------------------------------------------------------------------------
+
+
+def test_phi_recovers_the_task_requirements(task):
+    model, eps, y = task
+    g = model.box_grid()
+    assert np.mean(np.abs(model.predict(g) - syn.task_phi(g))) < 0.06
+    assert model.predict(np.array([[0.0, 0.0]]))[0] > 0.75
+    # outside the sampled box φ is 0 (the paper's premise for choosing the box)
+    assert model.predict(np.array([[0.05, 0.0]]))[0] == 0.0
+    curve = model.std_versus_trials(eps, y, [25, 100, 400, 700])
+    stds = [c["mean_std"] for c in curve]
+    assert all(a > b for a, b in zip(stds, stds[1:], strict=False)), stds
+    assert stds[-1] == pytest.approx(model.mean_std_, rel=1e-6)
+
+
+# -- Eq. 6 -------------------------------------------------------------------------------------
+
+
+def test_convolution_equals_the_direct_sum_across_the_wrap(sensing, task):
+    model, _, _ = sensing
+    ap = ActionPredictor(model, task[0])
+    rng = np.random.default_rng(5)
+    mass = rng.random((61, 60)) ** 8
+    mass /= mass.sum()
+    fast = ap.convolve(mass)
+    # direct Σ_x φ(difference(p, x)) P(x) over every cell x, the data's convention for ε
+    nr, nt = mass.shape
+    task_model = task[0]
+    for i, j in [(30, 0), (10, 59), (55, 2), (0, 30), (40, 57), (5, 3)]:
+        p = np.array([[model.r_grid_[i], model.theta_grid_[j]]])
+        eps = difference(np.repeat(p, len(ap.grid_p), 0), ap.grid_p)
+        on_grid = np.all(
+            np.abs(eps)
+            <= [ap.half[0] + 0.5, ap.half[1] + 0.5]
+            * np.array(
+                [model.r_grid_[1] - model.r_grid_[0], model.theta_grid_[1] - model.theta_grid_[0]]
+            ),
+            axis=1,
+        )
+        total = np.sum(task_model.predict(eps) * on_grid * mass.ravel())
+        assert fast[i, j] == pytest.approx(total, abs=1e-9)
+    # the symmetric grid really is symmetric: index n-1-i is -r
+    np.testing.assert_allclose(model.r_grid_[::-1], -model.r_grid_, atol=1e-15)
+
+
+def test_a_certain_posterior_gives_phi_of_the_offset(sensing, task):
+    # all mass at x near the θ wrap: P(a_p | z) = φ(p - x) for every p, across the wrap too
+    model, _, _ = sensing
+    ap = ActionPredictor(model, task[0])
+    mass = np.zeros((61, 60))
+    ix, jx = 38, 59
+    mass[ix, jx] = 1.0
+    prob = ap.convolve(mass).ravel()
+    x = np.array([[model.r_grid_[ix], model.theta_grid_[jx]]])
+    eps = difference(ap.grid_p, np.repeat(x, len(ap.grid_p), 0))
+    np.testing.assert_allclose(prob, task[0].predict(eps), atol=1e-9)
+    assert prob.max() > 0.7  # the best action is (near) x itself
+    best = ap.grid_p[int(np.argmax(prob))]
+    assert np.all(np.abs(difference(best[None], x)) <= [0.0025, 0.06])
+
+
+def test_predicted_probabilities_match_outcomes(sensing, task):
+    ap = ActionPredictor(sensing[0], task[0], abort_threshold=0.5)
+    rng = np.random.default_rng(9)
+    recs = syn.task_records(300, rng, policy="predicted", predictor=ap)
+    p = np.array([r["predicted"] for r in recs])
+    y = np.array([r["success"] for r in recs])
+    assert abs(p.mean() - y.mean()) < 0.08
+    assert cal.expected_calibration_error(p, y, n_bins=5) < 0.12
+    choice = ap.predict(syn.sample_readings(syn.sample_states(1, rng), rng)[0])
+    assert choice.grid_p.shape == (61 * 60, 2) and choice.grid_prob.shape == (61 * 60,)
+    assert choice.probability == choice.grid_prob.max()
+    assert choice.abort == (choice.probability < 0.5)
+
+
+# -- calibration --------------------------------------------------------------------------------
+
+
+def test_binomial_intervals_known_values():
+    lo, hi = cal.wilson_interval(5, 10)
+    assert (float(lo), float(hi)) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    lo, hi = cal.clopper_pearson_interval(0, 10)
+    assert (float(lo), float(hi)) == pytest.approx((0.0, 0.3085), abs=1e-4)
+    lo, hi = cal.clopper_pearson_interval(10, 10)
+    assert (float(lo), float(hi)) == pytest.approx((0.6915, 1.0), abs=1e-4)
+
+
+def test_ece_and_bins_tell_calibrated_from_overconfident():
+    rng = np.random.default_rng(1)
+    q = rng.random(20000)
+    y = rng.random(20000) < q
+    assert cal.expected_calibration_error(q, y) < 0.02
+    over = np.clip(0.5 + 1.6 * (q - 0.5), 0, 1)  # pushed away from 0.5
+    assert cal.expected_calibration_error(over, y) > 0.07  # E|over - q| ≈ 0.09
+    b = cal.calibration_bins(q, y, 10)
+    assert b["count"].sum() == 20000
+    inside = (b["lo"] <= b["predicted"]) & (b["predicted"] <= b["hi"])
+    assert inside.mean() >= 0.8  # 95% intervals cover the truth in most bins
+
+
+def test_threshold_curve_by_hand():
+    p = [0.9, 0.2, 0.6, 0.6, 0.1]
+    y = [1, 0, 1, 0, 0]
+    c = cal.threshold_curve(p, y)
+    np.testing.assert_allclose(c["threshold"], [0.1, 0.2, 0.6, 0.9])
+    np.testing.assert_allclose(c["kept"], [1.0, 0.8, 0.6, 0.2])
+    np.testing.assert_allclose(c["success_rate"], [0.4, 0.5, 2 / 3, 1.0])
+    np.testing.assert_allclose(c["recall"], [1.0, 1.0, 1.0, 0.5])
+    s = cal.summary(p, y, n_bins=2)
+    assert s["ece"] == pytest.approx((2 * 0.15 + 3 * abs(2 / 3 - 0.7)) / 5)
+    json.dumps(s, allow_nan=False)
