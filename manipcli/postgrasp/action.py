@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.signal
+import scipy.fft
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +59,12 @@ class ActionPredictor:
         rr, tt = np.meshgrid(s.r_grid_, s.theta_grid_, indexing="ij")
         self.grid_p = np.stack([rr.ravel(), tt.ravel()], axis=1)
         self._mobius = s.topology == "mobius"
+        # φ's spectra once: a grasp then costs two forward FFTs and one inverse
+        ni, nj = self.half
+        full = (len(s.r_grid_) + 4 * ni, nt + 4 * nj)
+        self._fshape = tuple(scipy.fft.next_fast_len(n, real=True) for n in full)
+        self._phi_f = scipy.fft.rfft2(self.phi_grid, self._fshape)
+        self._phi_mirror_f = scipy.fft.rfft2(self.phi_grid[::-1], self._fshape)
 
     @classmethod
     def load(
@@ -84,20 +90,21 @@ class ActionPredictor:
         of the posterior (mirrored in r) meets φ mirrored in ε_r: a second convolution.
         """
         ni, nj = self.half
-        if nj == 0:
-            padded = np.pad(mass, ((ni, ni), (0, 0)))
-            return np.clip(scipy.signal.fftconvolve(padded, self.phi_grid, mode="valid"), 0, 1)
-        head, tail = mass[:, :nj], mass[:, -nj:]
-        zeros = np.zeros_like(mass)
-        if not self._mobius:
-            padded = np.pad(np.concatenate([tail, mass, head], axis=1), ((ni, ni), (0, 0)))
-            return np.clip(scipy.signal.fftconvolve(padded, self.phi_grid, mode="valid"), 0, 1)
-        # crossing the θ wrap negates r: on the symmetric r grid an index flip
-        inner = np.pad(np.concatenate([0 * tail, mass, 0 * head], axis=1), ((ni, ni), (0, 0)))
-        outer = np.concatenate([tail[::-1], zeros, head[::-1]], axis=1)
-        outer = np.pad(outer, ((ni, ni), (0, 0)))
-        out = scipy.signal.fftconvolve(inner, self.phi_grid, mode="valid")
-        out += scipy.signal.fftconvolve(outer, self.phi_grid[::-1], mode="valid")
+        nr, nt = mass.shape
+        fft = scipy.fft
+        if nj == 0 or not self._mobius:
+            cols = [mass[:, -nj:], mass, mass[:, :nj]] if nj else [mass]
+            spec = fft.rfft2(np.concatenate(cols, axis=1), self._fshape) * self._phi_f
+        else:
+            # crossing the θ wrap negates r: on the symmetric r grid an index flip
+            head, tail = mass[:, :nj], mass[:, -nj:]
+            inner = np.concatenate([0 * tail, mass, 0 * head], axis=1)
+            outer = np.concatenate([tail[::-1], 0 * mass, head[::-1]], axis=1)
+            spec = fft.rfft2(inner, self._fshape) * self._phi_f
+            spec += fft.rfft2(outer, self._fshape) * self._phi_mirror_f
+        full = fft.irfft2(spec, self._fshape)
+        # the r axis was not padded: the "valid" part starts I rows in (zero mass outside)
+        out = full[ni : ni + nr, 2 * nj : 2 * nj + nt]
         return np.clip(out, 0.0, 1.0)  # FFT round-off only
 
     def predict(self, z: np.ndarray) -> ActionChoice:

@@ -159,12 +159,20 @@ class SensingModel(BaseEstimator):
         self._check()
         Z = np.asarray(Z, dtype=float)
         one = Z.ndim == 1
+        if one:  # the per-grasp path of ActionPredictor: no 4-D temporaries
+            d = Z - self.mu_grid_
+            d *= d
+            d *= self._inv_var
+            lp = self._log_base - 0.5 * d.sum(-1)
+            lp -= lp.max()
+            lp -= math.log(np.exp(lp).sum())
+            return lp
         Zb = Z.reshape(-1, self.n_sensors_)
         d = Zb[:, None, None, :] - self.mu_grid_[None]
         lp = self._log_base[None] - 0.5 * (d**2 * self._inv_var[None]).sum(-1)
         lp -= lp.max(axis=(1, 2), keepdims=True)
         lp -= np.log(np.exp(lp).sum(axis=(1, 2), keepdims=True))
-        return lp[0] if one else lp
+        return lp
 
     def posterior(self, z: np.ndarray) -> np.ndarray:
         """P(x|z) as cell masses on the grid: z (S,) → (nr, nθ) float summing to 1."""
