@@ -251,3 +251,30 @@ def test_threshold_curve_by_hand():
     s = cal.summary(p, y, n_bins=2)
     assert s["ece"] == pytest.approx((2 * 0.15 + 3 * abs(2 / 3 - 0.7)) / 5)
     json.dumps(s, allow_nan=False)
+
+
+def test_cylinder_convolution_wraps_without_mirroring(task):
+    # on a cylinder (r, θ) ≡ (r, θ + π): a certain x next to the wrap is reached unmirrored
+    from types import SimpleNamespace
+
+    r = np.linspace(-0.02, 0.02, 41)
+    t = -math.pi / 2 + np.arange(40) * math.pi / 40
+    fake = SimpleNamespace(r_grid_=r, theta_grid_=t, topology="cylinder")
+    ap = ActionPredictor(fake, task[0])
+    mass = np.zeros((41, 40))
+    mass[30, 39] = 1.0
+    prob = ap.convolve(mass)
+    x = np.array([[r[30], t[39]]])
+    eps = difference(ap.grid_p, np.repeat(x, len(ap.grid_p), 0), "cylinder")
+    np.testing.assert_allclose(prob.ravel(), task[0].predict(eps), atol=1e-9)
+    assert prob[30, 0] > 0.5  # one θ step across the wrap, same r
+
+
+def test_grid_option_parsing():
+    from manipcli.cli.fit_sensing import parse_grid
+
+    assert parse_grid("61x60") == (61, 60)
+    assert parse_grid("61×60") == (61, 60)
+    for bad in ("61", "61x", "3x60", "axb", "61x60x2"):
+        with pytest.raises(BadInput, match="--grid"):
+            parse_grid(bad)
