@@ -75,6 +75,14 @@ class SensingModel(BaseEstimator):
     # -- fitting ---------------------------------------------------------------------
     def fit(self, X: np.ndarray, Z: np.ndarray) -> SensingModel:
         """X (n, 2) true states (r, θ), Z (n, S) sensor readings; n ≥ 8."""
+        from threadpoolctl import threadpool_limits
+
+        # Matrices of a thousand rows: BLAS threads lose more to contention than they gain
+        # (a 2,000-grasp fit: 24 s with them on the shared 2-core machine, 9 s without).
+        with threadpool_limits(1):
+            return self._fit(X, Z)
+
+    def _fit(self, X: np.ndarray, Z: np.ndarray) -> SensingModel:
         X = canonical(np.asarray(X, dtype=float), self.topology)  # type: ignore[arg-type]
         Z = np.asarray(Z, dtype=float)
         if Z.ndim != 2 or len(Z) != len(X) or len(X) < 8:

@@ -53,6 +53,12 @@ class TaskModel(BaseEstimator):
 
     def fit(self, eps: np.ndarray, success: np.ndarray) -> TaskModel:
         """eps (n, 2) perturbations p - x, success (n,) bool; n ≥ 4."""
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1):  # see SensingModel.fit
+            return self._fit(eps, success)
+
+    def _fit(self, eps: np.ndarray, success: np.ndarray) -> TaskModel:
         eps = np.asarray(eps, dtype=float)
         y = np.asarray(success, dtype=float)
         if eps.ndim != 2 or eps.shape[1] != 2 or len(eps) != len(y) or len(y) < 4:
