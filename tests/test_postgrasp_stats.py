@@ -41,7 +41,7 @@ def task():
     recs = syn.task_records(700, rng)
     eps = np.array([r["eps"] for r in recs])
     y = np.array([r["success"] for r in recs])
-    return TaskModel(random_state=2).fit(eps, y), eps, y
+    return TaskModel(n_optimise=300, random_state=2).fit(eps, y), eps, y
 
 
 # -- state space ----------------------------------------------------------------------------

@@ -101,12 +101,14 @@ def fit_gp(
     max_train: int = 1500,
     length_scale: float = 1.0,
     length_bounds: tuple[float, float] = (1e-2, 1e2),
+    restarts: int = 0,
 ) -> GaussianProcess:
     """Fit a GP regression of y (n,) on features F (n, d).
 
     Hyperparameters: scikit-learn's marginal-likelihood fit on a subsample of ``n_optimise``
     points (seeded by ``rng``); then the exact solve on at most ``max_train`` points.
-    ``length_bounds`` bound the length scales in units of each feature's std.
+    ``length_bounds`` bound the length scales in units of each feature's std; ``restarts``
+    more optimisations from seeded random starts guard against a poor local optimum.
     """
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
@@ -127,7 +129,13 @@ def fit_gp(
     kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(
         np.full(d, length_scale), length_bounds
     ) + WhiteKernel(0.1, (1e-6, 1e1))
-    gpr = GaussianProcessRegressor(kernel, optimizer=_lbfgs, normalize_y=False)
+    gpr = GaussianProcessRegressor(
+        kernel,
+        optimizer=_lbfgs,
+        normalize_y=False,
+        n_restarts_optimizer=restarts,
+        random_state=int(rng.integers(2**31)),
+    )
     import warnings
 
     from sklearn.exceptions import ConvergenceWarning

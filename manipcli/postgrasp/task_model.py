@@ -28,6 +28,7 @@ class TaskModel(BaseEstimator):
     n_optimise : trials for the hyperparameter fit (seeded subsample)
     max_train : at most this many trials for the final solve
     std_grid : points per axis of the grid over the box that averages the predictive std
+    restarts : extra hyperparameter optimisations from seeded random starts
     random_state : seed of the subsamples
 
     Attributes
@@ -44,11 +45,13 @@ class TaskModel(BaseEstimator):
         n_optimise: int = 600,
         max_train: int = 1500,
         std_grid: int = 21,
+        restarts: int = 2,
         random_state: int = 0,
     ):
         self.n_optimise = n_optimise
         self.max_train = max_train
         self.std_grid = std_grid
+        self.restarts = restarts
         self.random_state = random_state
 
     def fit(self, eps: np.ndarray, success: np.ndarray) -> TaskModel:
@@ -64,7 +67,17 @@ class TaskModel(BaseEstimator):
         if eps.ndim != 2 or eps.shape[1] != 2 or len(eps) != len(y) or len(y) < 4:
             raise ValueError(f"need (n ≥ 4, 2) perturbations and (n,) outcomes, got {eps.shape}")
         rng = np.random.default_rng(self.random_state)
-        self.gp_ = fit_gp(eps, y, rng, n_optimise=self.n_optimise, max_train=self.max_train)
+        # Binary outcomes leave the marginal likelihood with poor local optima (seen: a flat
+        # φ along r, ℓ_r = 70 std, φ(0) half the truth): two more seeded starts.
+        self.gp_ = fit_gp(
+            eps,
+            y,
+            rng,
+            n_optimise=self.n_optimise,
+            max_train=self.max_train,
+            length_scale=0.5,
+            restarts=self.restarts,
+        )
         self.extent_ = np.abs(eps).max(axis=0)
         self.n_trials_ = int(len(y))
         self.success_rate_ = float(y.mean())
