@@ -197,8 +197,10 @@ class BlindGraspConfig(Section):
         [0.05, 0.04],
         description="Half-ranges x, y (m) of the random grasp point around the bin centre.",
     )
-    start_height: float = Field(0.17, gt=0, description="Palm height where the descent starts (m).")
-    grasp_height: float = Field(0.09, gt=0, description="Palm height where the hand closes (m).")
+    start_height: float = Field(0.15, gt=0, description="Palm height where the descent starts (m).")
+    grasp_height: float = Field(
+        0.075, gt=0, description="Palm height where the hand closes (fingertips near the floor, m)."
+    )
     lift_height: float = Field(0.13, gt=0, description="How far the hand lifts after closing (m).")
     speed: float = Field(0.4, gt=0, description="Speed of the descent and the lift (m/s).")
     close_seconds: float = Field(
@@ -226,12 +228,19 @@ class CollectConfig(Section):
     bin: BinConfig = BinConfig()
     grasp: BlindGraspConfig = BlindGraspConfig()
     timestep: float = Field(
-        1.0 / 120.0,
+        1.0 / 240.0,
         gt=0,
-        description="Physics step of collection trials (s); coarser than sim.timestep for speed.",
+        description="Physics step of grasping and tasks (s); a hand squeezing a 15 g marker "
+        "against its palm needs 1/240 s and many solver iterations, or the marker sinks in.",
     )
     solver_iterations: int = Field(
-        20, ge=1, description="Constraint solver iterations per step in collection trials."
+        80, ge=1, description="Constraint solver iterations per step while grasping and in tasks."
+    )
+    settle_timestep: float = Field(
+        1.0 / 120.0, gt=0, description="Physics step while the dropped objects settle (s)."
+    )
+    settle_iterations: int = Field(
+        10, ge=1, description="Solver iterations per step while the dropped objects settle."
     )
     axis_height: float = Field(
         0.015,

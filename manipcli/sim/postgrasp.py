@@ -98,6 +98,7 @@ def collect_payload(
         "hand_target": class_target(hand_cls),
         "hand_config": dict(hand_config),
         "sim": sim_used.model_dump(mode="json"),
+        "settle": {"timestep": collect.settle_timestep, "iterations": collect.settle_iterations},
         "bin": collect.bin.model_dump(mode="json"),
         "grasp": collect.grasp.model_dump(mode="json"),
         "axis_height": collect.axis_height,
@@ -144,10 +145,23 @@ def _world(payload: dict) -> Any:
     return World(SimConfig.model_validate(payload["sim"]))
 
 
+def set_physics(world: Any, timestep: float, iterations: int) -> None:
+    """Change the world's step and solver iterations from now on (``world.config`` too, so
+    ``steps_for`` stays right; ``world.time`` then counts steps of mixed lengths)."""
+    world.client.setTimeStep(float(timestep))
+    world.client.setPhysicsEngineParameter(numSolverIterations=int(iterations))
+    world.config = world.config.model_copy(
+        update={"timestep": float(timestep), "solver_iterations": int(iterations)}
+    )
+
+
 def _bin(world: Any, payload: dict, rng: np.random.Generator) -> Any:
     from manipcli.sim.bin_scene import BinSpec, build_bin
 
     b = payload["bin"]
+    fine = (world.config.timestep, world.config.solver_iterations)
+    # the pile needs no precision, only to come to rest: settle it coarsely
+    set_physics(world, payload["settle"]["timestep"], payload["settle"]["iterations"])
     spec = BinSpec(
         urdf=payload["object_urdf"],
         count=int(b["count"]),
@@ -156,7 +170,9 @@ def _bin(world: Any, payload: dict, rng: np.random.Generator) -> Any:
         half_length=float(payload["axis"]["hi"] - payload["axis"]["lo"]) / 2,
         settle_seconds=float(b["settle_seconds"]),
     )
-    return build_bin(world, spec, rng)
+    scene = build_bin(world, spec, rng)
+    set_physics(world, *fine)
+    return scene
 
 
 def _T_down(x: float, y: float, yaw: float, z: float) -> np.ndarray:
@@ -224,9 +240,9 @@ def _failure(n_held: int) -> str | None:
 def grasp_trial(trial: Trial) -> dict[str, Any]:
     """One blind grasp from a fresh bin: the record of ``manip collect grasps``.
 
-    ``{"held", "n_held", "z", "x", "failure", "s", "height", "tilt", "settled",
-    "sim_seconds"}``: z the encoders (always read), x (r, θ) only when exactly one
-    object is held (failure then None; otherwise "empty" or "multiple").
+    ``{"held", "n_held", "z", "x", "failure", "s", "height", "tilt", "settled"}``: z the
+    encoders (always read), x (r, θ) only when exactly one object is held (failure then
+    None; otherwise "empty" or "multiple").
     """
     rng = trial.rng()
     payload = trial.payload
@@ -250,7 +266,6 @@ def grasp_trial(trial: Trial) -> dict[str, Any]:
         if len(held) == 1:
             st = _state_record(world, hand, state, held[0], axis)
             out.update({k: st[k] for k in ("x", "s", "height", "tilt")})
-        out["sim_seconds"] = round(world.time, 4)
     return out
 
 
@@ -270,7 +285,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
     """Grasp one object, choose p, execute the task's a_p, judge: ``manip collect task``.
 
     ``{"task", "held", "n_held", "attempts", "z", "x", "p", "eps", "success", "policy",
-    "predicted", "failure", "s", "height", "tilt", "sim_seconds"}`` (contract in
+    "predicted", "failure", "s", "height", "tilt"}`` (contract in
     docs/post-grasp.md). success is None when no single object could be grasped.
     """
     from manipcli.sim.bin_scene import settle
@@ -309,13 +324,14 @@ def task_trial(trial: Trial) -> dict[str, Any]:
             if len(held) == 1:
                 break
             hand.open(world, state)  # let go over the bin and try again
+            set_physics(world, payload["settle"]["timestep"], payload["settle"]["iterations"])
             settle(world, scene.objects, 0.5)
+            set_physics(world, payload["sim"]["timestep"], payload["sim"]["solver_iterations"])
         out["n_held"] = len(held)
         z = _encoders(hand, world, state, rng)
         out["z"] = [float(v) for v in z]
         if len(held) != 1:
             out["failure"] = f"no single object held in {out['attempts']} grasps"
-            out["sim_seconds"] = round(world.time, 4)
             return out
         body = held[0]
         out["held"] = True
@@ -347,5 +363,4 @@ def task_trial(trial: Trial) -> dict[str, Any]:
         out["success"] = bool(task.succeeded(world, fixtures))
         if not out["success"]:
             out["failure"] = fixtures.get("outcome") or "task failed"
-        out["sim_seconds"] = round(world.time, 4)
     return out

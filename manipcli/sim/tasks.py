@@ -78,21 +78,34 @@ def guarded_move(
     return False
 
 
-def release(world: Any, hand: Any, state: Any, scene: dict, *, retract: float, wait: float) -> None:
-    """Open the fingers, back the hand away along its approach axis by ``retract`` m,
-    then let the world run ``wait`` s."""
+def release(
+    world: Any,
+    hand: Any,
+    state: Any,
+    scene: dict,
+    *,
+    retract: float,
+    wait: float,
+    speed: float = 0.2,
+) -> None:
+    """Open the fingers, back the hand away along its approach axis by ``retract`` m at
+    ``speed`` m/s, then let the world run ``wait`` s."""
+    from manipcli.sim.hand_motion import move_linear, wait_fingers
+
     hand.open(world, state)
-    world.step(world.steps_for(0.15))
+    wait_fingers(world, hand, state, max_seconds=0.5)
     T = hand.pose(world, state)
     back = T.copy()
     back[:3, 3] -= retract * T[:3, 2]
-    n = world.steps_for(0.15)
-    for i in range(1, n + 1):
-        Ti = T.copy()
-        Ti[:3, 3] += (back[:3, 3] - T[:3, 3]) * (i / n)
-        hand.move_to(world, state, Ti)
-        world.step()
+    move_linear(world, hand, state, back, speed=speed, T_world_start=T)
     world.step(world.steps_for(wait))
+
+
+def reach(scene: dict) -> float:
+    """How far below the foot point the object's lower end can be: its whole length, as
+    the action does not know where along the axis the hand holds it (m)."""
+    ax = scene["axis"]
+    return float(ax.hi - ax.lo)
 
 
 def axis_ends(world: Any, scene: dict) -> np.ndarray:

@@ -51,36 +51,33 @@ from manipcli.extension_points import Hand, HandState
 
 # ---------------------------------------------------------------- geometry (m, rad)
 
-PALM_SIZE = (0.09, 0.09, 0.03)
+PALM_SIZE = (0.07, 0.09, 0.03)
 #: knuckle positions (x, y) in the hand frame and the yaw turning each finger's inner
 #: side (local +y) towards the palm centre
-KNUCKLES = ((0.024, 0.035), (-0.024, 0.035), (0.0, -0.035))
+KNUCKLES = ((0.024, 0.04), (-0.024, 0.04), (0.0, -0.04))
 BASE_YAW = (np.pi, np.pi, 0.0)
 PAIR_X = 0.024
 PAIR_WIDTH = 0.016  # F1 and F2 (x extent)
 F3_WIDTH = 0.026  # the alignment paddle; 3 mm clear of F1 and F2 on each side
 FINGER_WIDTHS = (PAIR_WIDTH, PAIR_WIDTH, F3_WIDTH)
 FINGER_THICKNESS = 0.01
-PROX_LENGTH = 0.055
-DIST_LENGTH = 0.04
-PROX_MIN = -0.6  # fully open, outwards
-PROX_MAX = 1.6  # fully closed (the fingers interleave under the palm)
-DIST_MAX = 1.2
-COUPLING = 0.5  # distal target = COUPLING * proximal target
-DEFAULT_OPEN_ANGLE = 0.4
+PROX_LENGTH = 0.045
+DIST_LENGTH = 0.03
+BEND = 0.9  # fixed inward bend of the distal link: each finger is a rigid hook
+PROX_MIN = -0.8  # fully open, outwards
+PROX_MAX = 1.2  # fully closed: the fingertips curl back onto the palm past its centre
+DEFAULT_OPEN_ANGLE = 0.6
 
 FINGERS = ("f1", "f2", "f3")
 PROX_JOINTS = tuple(f"{f}_prox" for f in FINGERS)
-DIST_JOINTS = tuple(f"{f}_dist" for f in FINGERS)
 
 _PALM_MASS, _PROX_MASS, _DIST_MASS = 0.5, 0.03, 0.02
 
 
-def inner_gap(open_angle: float, depth: float) -> float:
-    """Gap (m) between F3's and F1/F2's inner faces at ``depth`` along +z, fingers at
-    ``-open_angle`` (straight links, distal joints straight)."""
+def bend_gap(open_angle: float) -> float:
+    """Gap (m) between F3's and F1/F2's inner faces at the bends, fingers at ``-open_angle``."""
     half = KNUCKLES[0][1] - FINGER_THICKNESS / 2
-    return float(2 * (half + depth * np.tan(max(open_angle, 0.0))))
+    return float(2 * (half + PROX_LENGTH * np.sin(open_angle)))
 
 
 # ---------------------------------------------------------------- URDF from primitives
@@ -147,13 +144,12 @@ def urdf_text() -> str:
         )
         parts.append(
             _joint(
-                f"{f}_dist",
-                "revolute",
+                f"{f}_bend",
+                "fixed",
                 f"{f}_proximal",
                 f"{f}_distal",
                 (0.0, 0.0, PROX_LENGTH),
-                lower=0.0,
-                upper=DIST_MAX,
+                (-BEND, 0.0, 0.0),
             )
         )
     parts.append("</robot>")
@@ -179,10 +175,7 @@ class SimpleHandConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     grasp_torque: float = Field(
-        0.6, gt=0, description="Torque the motor's tendon puts on each proximal joint (N m)."
-    )
-    distal_torque: float = Field(
-        0.15, gt=0, description="Largest torque of the compliant distal coupling (N m)."
+        0.3, gt=0, description="Torque the motor's tendon puts on each proximal joint (N m)."
     )
     finger_speed: float = Field(
         4.0, gt=0, description="Proximal joint speed when closing or opening (rad/s)."
@@ -192,6 +185,12 @@ class SimpleHandConfig(BaseModel):
         ge=0,
         le=-PROX_MIN,
         description="How far the fingers open outwards from straight (rad).",
+    )
+    close_angle: float = Field(
+        PROX_MAX,
+        gt=0,
+        le=PROX_MAX,
+        description="Proximal angle the motor closes the fingers towards (rad).",
     )
     drive_force: float = Field(
         300.0, gt=0, description="Largest force of the kinematic drive holding the hand's pose (N)."
@@ -210,11 +209,10 @@ class SimpleHand(Hand):
     name: ClassVar[str] = "simple-hand"
     Config: ClassVar[type[BaseModel]] = SimpleHandConfig
     finger_joints: ClassVar[tuple[str, ...]] = PROX_JOINTS
-    distal_joints: ClassVar[tuple[str, ...]] = DIST_JOINTS
-    #: the middle of the distal links, where a pinch centres the object
-    finger_depth: ClassVar[float] = PROX_LENGTH + DIST_LENGTH / 2
-    #: gap at finger_depth with the default opening
-    max_opening: ClassVar[float] = inner_gap(DEFAULT_OPEN_ANGLE, PROX_LENGTH + DIST_LENGTH / 2)
+    #: depth of the bends with the default opening, where the hooks pinch an object
+    finger_depth: ClassVar[float] = PROX_LENGTH * float(np.cos(DEFAULT_OPEN_ANGLE))
+    #: gap between the bends with the default opening
+    max_opening: ClassVar[float] = bend_gap(DEFAULT_OPEN_ANGLE)
     palm_size: ClassVar[tuple[float, float, float]] = PALM_SIZE
 
     def __init__(
@@ -230,12 +228,10 @@ class SimpleHand(Hand):
     def spawn(self, world: Any, T_world_hand: np.ndarray) -> HandState:
         body = world.load_urdf(urdf_path(), T_world_hand)
         prox = world.joint_indices(body, PROX_JOINTS)
-        dist = world.joint_indices(body, DIST_JOINTS)
         world.set_friction(body, world.config.lateral_friction, links=world.link_indices(body))
         world.reset_joints(body, prox, [-self.config.open_angle] * 3)
-        world.reset_joints(body, dist, [0.0] * 3)
         cid = world.add_fixed_constraint(body, T_world_hand, self.config.drive_force)
-        state = HandState(body=body, data={"prox": prox, "dist": dist, "constraint": cid})
+        state = HandState(body=body, data={"prox": prox, "constraint": cid})
         self.open(world, state)
         return state
 
@@ -252,13 +248,6 @@ class SimpleHand(Hand):
             max_force=c.grasp_torque,
             max_velocity=c.finger_speed,
         )
-        world.drive_joints(
-            state.body,
-            state.data["dist"],
-            np.clip(COUPLING * prox_target, 0.0, DIST_MAX),
-            max_force=c.distal_torque,
-            max_velocity=c.finger_speed,
-        )
 
     def open(self, world: Any, state: HandState, preshape: dict[str, float] | None = None) -> None:
         q = np.full(3, -self.config.open_angle)
@@ -268,7 +257,7 @@ class SimpleHand(Hand):
         self._drive(world, state, q)
 
     def close(self, world: Any, state: HandState) -> None:
-        self._drive(world, state, np.full(3, PROX_MAX))
+        self._drive(world, state, np.full(3, self.config.close_angle))
 
     def encoders(
         self, world: Any, state: HandState, rng: np.random.Generator | None = None
@@ -282,10 +271,6 @@ class SimpleHand(Hand):
                 raise ValueError("simple-hand: encoder_noise > 0 needs an rng")
             q = q + gen.normal(0.0, sigma, size=q.shape)
         return q
-
-    def distal_angles(self, world: Any, state: HandState) -> np.ndarray:
-        """(3,) float distal joint angles (rad): simulator state, not a sensor."""
-        return world.joint_positions(state.body, state.data["dist"])
 
     def describe(self) -> dict[str, Any]:
         out = super().describe()

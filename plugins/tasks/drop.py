@@ -56,11 +56,11 @@ class DropTask(Task):
     def execute(
         self, world: Any, hand: Any, hand_state: Any, scene: dict[str, Any], p: np.ndarray
     ) -> None:
+        from manipcli.sim import tasks
         from manipcli.sim.tasks import release, transfer
 
         c = self.config
-        ax = scene["axis"]
-        reach = max(-ax.lo, ax.hi) + 0.03
+        reach = tasks.reach(scene)
         x, y = c.location
         transfer(world, hand, hand_state, scene, p, (x, y, c.plate_height + reach + c.clearance))
         release(world, hand, hand_state, scene, retract=c.retract, wait=c.wait)

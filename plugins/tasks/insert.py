@@ -26,13 +26,13 @@ class InsertConfig(BaseModel):
     )
     block_height: float = Field(0.08, gt=0, description="Height of the block's top face (m).")
     block_size: float = Field(0.1, gt=0, description="Side of the square block (m).")
-    hole: float = Field(0.026, gt=0, description="Side of the square hole (m).")
+    hole: float = Field(0.034, gt=0, description="Side of the square hole (m).")
     hole_depth: float = Field(0.03, gt=0, description="Depth of the hole (m).")
     depth: float = Field(0.02, gt=0, description="Insertion depth that counts as success (m).")
     clearance: float = Field(
         0.03, ge=0, description="Start height of the object's longest possible end above it (m)."
     )
-    speed: float = Field(0.15, gt=0, description="Speed of the guarded descent (m/s).")
+    speed: float = Field(0.25, gt=0, description="Speed of the guarded descent (m/s).")
     guard_force: float = Field(3.0, gt=0, description="Contact force that stops the push (N).")
     perturb: tuple[float, float] = Field(
         (0.015, 0.35), description="Default --perturb half-ranges Δr (m), Δθ (rad)."
@@ -61,11 +61,11 @@ class InsertTask(Task):
     def execute(
         self, world: Any, hand: Any, hand_state: Any, scene: dict[str, Any], p: np.ndarray
     ) -> None:
+        from manipcli.sim import tasks
         from manipcli.sim.tasks import guarded_move, transfer
 
         c = self.config
-        ax = scene["axis"]
-        reach = max(-ax.lo, ax.hi) + 0.03
+        reach = tasks.reach(scene)
         x, y = c.location
         transfer(world, hand, hand_state, scene, p, (x, y, c.block_height + reach + c.clearance))
         travel = c.clearance + reach + c.hole_depth

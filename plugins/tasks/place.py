@@ -29,7 +29,7 @@ class PlaceConfig(BaseModel):
     clearance: float = Field(
         0.03, ge=0, description="Start height of the object's longest possible end above it (m)."
     )
-    speed: float = Field(0.15, gt=0, description="Speed of the guarded descent (m/s).")
+    speed: float = Field(0.25, gt=0, description="Speed of the guarded descent (m/s).")
     guard_force: float = Field(0.5, gt=0, description="Contact force that stops the descent (N).")
     retract: float = Field(0.08, gt=0, description="How far the hand backs away after release (m).")
     wait: float = Field(0.8, gt=0, description="Seconds the object must keep standing.")
@@ -58,11 +58,11 @@ class PlaceTask(Task):
     def execute(
         self, world: Any, hand: Any, hand_state: Any, scene: dict[str, Any], p: np.ndarray
     ) -> None:
+        from manipcli.sim import tasks
         from manipcli.sim.tasks import guarded_move, release, transfer
 
         c = self.config
-        ax = scene["axis"]
-        reach = max(-ax.lo, ax.hi) + 0.03  # the end may sit up to 3 cm off the nominal
+        reach = tasks.reach(scene)
         x, y = c.location
         transfer(world, hand, hand_state, scene, p, (x, y, c.platform_height + reach + c.clearance))
         travel = c.clearance + reach + 0.02

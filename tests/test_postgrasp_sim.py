@@ -1,0 +1,236 @@
+"""Post-grasp simulation: the simple hand, blind bin grasps, task success tests, the CLI."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+from cli_helpers import assert_bad_input
+
+from manip_plugins.hands.simple_hand import SimpleHand
+from manip_plugins.tasks.drop import DropTask
+from manip_plugins.tasks.insert import InsertTask
+from manip_plugins.tasks.place import PlaceTask
+from manipcli.executors.trials import Trial
+from manipcli.postgrasp.state import canonical
+from manipcli.testing import check_hand, check_task
+from manipcli.transforms import T_from_xyz_rpy, inv
+
+
+def test_simple_hand_passes_check_hand() -> None:
+    check_hand(SimpleHand)
+
+
+@pytest.mark.parametrize("task_cls", [PlaceTask, DropTask, InsertTask])
+def test_task_plugins_pass_check_task(task_cls) -> None:
+    check_task(task_cls)
+
+
+@cache
+def _payload(task: str | None = None, perturb: tuple[float, float] | None = None) -> dict:
+    from manipcli import config, library, plugins
+    from manipcli.sim.postgrasp import collect_payload
+
+    resolved = config.resolve(env={})
+    cfg = resolved.config.postgrasp.collect
+    model = library.find_object("marker", resolved)
+    kwargs = {}
+    if task is not None:
+        task_cls = plugins.plugin_class("tasks", task)
+        kwargs = {
+            "task_cls": task_cls,
+            "task_config": task_cls.Config().model_dump(mode="json"),
+            "perturb": perturb,
+        }
+    return collect_payload(
+        model=model,
+        hand_cls=SimpleHand,
+        hand_config=SimpleHand.Config().model_dump(mode="json"),
+        collect=cfg,
+        sim=resolved.config.sim,
+        **kwargs,
+    )
+
+
+def _line_from_ends(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(r, θ) of the planar line through a, b (2,), by the cross product (an independent
+    formula: r = (b × a) / |b - a|, the distance along the left normal of b - a)."""
+    d = b - a
+    theta = math.atan2(d[1], d[0])
+    r = (a[1] * b[0] - a[0] * b[1]) / float(np.linalg.norm(d))
+    return canonical(np.array([r, theta]))
+
+
+def test_blind_grasp_labels_and_state_agree_with_the_world() -> None:
+    """For a handful of grasps: held == exactly one marker above the walls touching the
+    hand, and the recorded x is the line through the held marker's ends in the palm plane;
+    the trial function's record says the same."""
+    from manipcli.sim.postgrasp import _axis, _bin, _hand, _world, blind_grasp, grasp_trial
+
+    payload = _payload()
+    axis = _axis(payload)
+    top = payload["bin"]["wall_height"]
+    seen = {True: 0, False: 0}
+    for i in range(14):
+        if seen[True] >= 2 and seen[False] >= 2:
+            break
+        trial = Trial(index=i, seed=5, payload=payload)
+        record = grasp_trial(trial)
+        rng = trial.rng()
+        hand = _hand(payload, rng)
+        with _world(payload) as world:
+            scene = _bin(world, payload, rng)
+            state, _ = blind_grasp(world, hand, scene, payload, rng)
+            lifted = [
+                b
+                for b in scene.objects
+                if world.contacts(state.body, b) and world.aabb(b)[0, 2] > top
+            ]
+            assert record["held"] == (len(lifted) == 1), (i, record, lifted)
+            seen[record["held"]] += 1
+            assert len(record["z"]) == 3 and all(np.isfinite(record["z"]))
+            if not record["held"]:
+                assert record["x"] is None and record["failure"] in ("empty", "multiple")
+                continue
+            T_hand_obj = inv(hand.pose(world, state)) @ world.body_pose(lifted[0])
+            c = T_hand_obj[:3, :3] @ np.array(axis.point) + T_hand_obj[:3, 3]
+            d = T_hand_obj[:3, :3] @ np.array(axis.direction)
+            x_ends = _line_from_ends((c + axis.lo * d)[:2], (c + axis.hi * d)[:2])
+        assert record["x"] == pytest.approx(list(x_ends), abs=1e-6)
+        assert record["failure"] is None
+        assert abs(record["x"][0]) < 0.1  # the marker's axis passes near the palm
+    assert seen[True] >= 1 and seen[False] >= 1, seen
+
+
+# ------------------------------------------------------------------ task success tests
+
+
+def _marker(world, T_world_obj: np.ndarray) -> int:
+    payload = _payload()
+    body = world.load_urdf(payload["object_urdf"], T_world_obj)
+    world.set_friction(body, world.config.lateral_friction, links=world.link_indices(body))
+    return body
+
+
+def _upright(x: float, y: float, z_bottom: float, tilt: float = 0.0) -> np.ndarray:
+    """Marker pose standing on its cap end at (x, y, z_bottom), axis ``tilt`` off vertical."""
+    from manipcli.sim.postgrasp import _axis
+
+    ax = _axis(_payload())
+    T = T_from_xyz_rpy([0, 0, 0], [0.0, math.pi / 2 - tilt, 0.0])  # object x (its axis) -> -z
+    # the object's +x end (hi) points down: put it at z_bottom
+    c_local = np.array(ax.point)
+    T[:3, 3] = np.array([x, y, z_bottom]) - T[:3, :3] @ (c_local + ax.hi * np.array(ax.direction))
+    return T
+
+
+def _judge(task, T_world_obj: np.ndarray, seconds: float = 0.5) -> bool:
+    from manipcli.sim.postgrasp import _axis, _world
+
+    with _world(_payload()) as world:
+        world.add_plane()
+        scene = task.build_scene(world, np.random.default_rng(0))
+        scene["object"] = _marker(world, T_world_obj)
+        scene["axis"] = _axis(_payload())
+        world.step(world.steps_for(seconds))
+        return task.succeeded(world, scene)
+
+
+def test_place_succeeds_only_when_the_marker_stands_on_the_platform() -> None:
+    task = PlaceTask()
+    (x, y), top = task.config.location, task.config.platform_height
+    assert _judge(task, _upright(x, y, top + 0.001))
+    lying = T_from_xyz_rpy([x, y + 0.1, 0.0])
+    assert not _judge(task, lying)
+    tilted = _upright(x, y, top + 0.002, tilt=0.5)
+    assert not _judge(task, tilted, seconds=1.0)  # 0.5 rad is past the tipping angle
+
+
+def test_drop_succeeds_only_when_the_marker_went_through_the_hole() -> None:
+    task = DropTask()
+    (x, y) = task.config.location
+    assert _judge(task, _upright(x, y, 0.001))  # below the plate, under the hole
+    on_plate = T_from_xyz_rpy([x + 0.06, y, task.config.plate_height])
+    assert not _judge(task, on_plate)
+
+
+def test_insert_succeeds_only_at_depth_inside_the_hole() -> None:
+    task = InsertTask()
+    c = task.config
+    (x, y) = c.location
+    bottom = c.block_height - c.hole_depth
+    assert _judge(task, _upright(x, y, bottom + 0.001))
+    assert not _judge(task, _upright(x + 0.03, y, c.block_height + 0.001), seconds=0.05)
+
+
+# ------------------------------------------------------------------ CLI
+
+
+def test_collect_grasps_records_follow_the_contract_for_any_worker_count(manip, tmp_path):
+    from manipcli.runs.reader import read_run
+
+    runs = []
+    for workers in ("1", "2"):
+        r = manip(
+            "collect", "grasps", "--trials", "3", "--workers", workers, "--seed", "4", "--json"
+        )
+        assert r.returncode == 0, r
+        out = r.json()
+        assert out["state"]["names"] == ["r", "theta"]
+        assert out["state"]["theta_period"] == pytest.approx(math.pi)
+        runs.append(read_run(tmp_path / out["run"]))
+    assert runs[0].command == "collect-grasps"
+    a, b = runs[0].trials, runs[1].trials
+    assert a == b  # same seed, any number of workers: the same records
+    for rec in a:
+        assert set(rec) >= {"held", "n_held", "z", "x", "failure"}
+        assert rec["held"] == (rec["n_held"] == 1)
+        assert len(rec["z"]) == 3
+        assert (rec["x"] is None) != rec["held"]
+
+
+def test_collect_task_records_follow_the_contract(manip, tmp_path):
+    from manipcli.runs.reader import read_run
+
+    r = manip(
+        "collect", "task", "--task", "drop", "--trials", "2", "--perturb", "0.01,0.2",
+        "--workers", "1", "--json",
+    )  # fmt: skip
+    assert r.returncode == 0, r
+    run = read_run(tmp_path / r.json()["run"])
+    assert run.command == "collect-task"
+    for rec in run.trials:
+        assert rec["task"] == "drop" and rec["policy"] == "perturb" and rec["predicted"] is None
+        if rec["held"]:
+            assert isinstance(rec["success"], bool)
+            eps = np.array(rec["eps"])
+            assert abs(eps[0]) <= 0.01 + 1e-9 and abs(eps[1]) <= 0.2 + 1e-9
+            from manipcli.postgrasp.state import difference
+
+            diff = difference(np.array(rec["p"]), np.array(rec["x"]))
+            assert diff == pytest.approx(eps, abs=1e-9)
+        else:
+            assert rec["success"] is None
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--task", "juggle"], ["juggle", "task"]),
+        (["--task", "place", "--perturb", "0.01"], ["--perturb"]),
+        (["--task", "place", "--perturb", "x,0.2"], ["--perturb"]),
+        (["--task", "place", "--perturb", "0.01,-1"], ["--perturb"]),
+        (["--task", "place", "--policy", "guess"], ["policy"]),
+        (["--task", "place", "--policy", "predicted"], ["--sensing-model"]),
+        (
+            ["--task", "place", "--policy", "predicted", "--sensing-model", "nope",
+             "--task-model", "nope"],
+            ["nope", "does not exist"],
+        ),
+        (["--task", "place", "--trials", "0"], ["--trials"]),
+    ],
+)  # fmt: skip
+def test_collect_task_bad_input_is_one_line_and_exit_2(manip, args, words) -> None:
+    assert_bad_input(manip("collect", "task", *args), *words)
