@@ -278,3 +278,14 @@ def test_grid_option_parsing():
     for bad in ("61", "61x", "3x60", "axb", "61x60x2"):
         with pytest.raises(BadInput, match="--grid"):
             parse_grid(bad)
+
+
+def test_fits_are_deterministic_given_the_seed():
+    rng = np.random.default_rng(4)
+    X = syn.sample_states(120, rng)
+    Z = syn.sample_readings(X, rng)
+    a = SensingModel(grid=(21, 20), n_optimise=60, random_state=3).fit(X, Z).to_arrays()
+    b = SensingModel(grid=(21, 20), n_optimise=60, random_state=3).fit(X, Z).to_arrays()
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
