@@ -180,7 +180,7 @@ class TactileConfig(Section):
 class BinConfig(Section):
     """The bin that blind grasps pick from (post-grasp system)."""
 
-    count: int = Field(6, ge=1, le=40, description="Objects dropped into the bin per trial.")
+    count: int = Field(4, ge=1, le=40, description="Objects dropped into the bin per trial.")
     inner_size: list[float] = Field(
         [0.22, 0.18], description="Inner size x, y of the bin (m); walls and floor are static."
     )
@@ -213,7 +213,7 @@ class BlindGraspConfig(Section):
         0.03, ge=0, description="An object is held when its centre is this far above the walls (m)."
     )
     max_attempts: int = Field(
-        6, ge=1, description="collect task: grasps tried in one bin until one object is held."
+        10, ge=1, description="collect task: grasps tried (each from a refilled bin) per trial."
     )
     settle_seconds: float = Field(
         0.1, ge=0, description="Physics after moving the held object to a task's start (s)."

@@ -33,7 +33,7 @@ class BinSpec:
     """
 
     urdf: str
-    count: int = 6
+    count: int = 4
     inner_size: tuple[float, float] = (0.22, 0.18)
     wall_height: float = 0.06
     half_length: float = 0.06
@@ -106,15 +106,27 @@ def settle(world: World, bodies: list[int], max_seconds: float, speed_tol: float
     return False
 
 
-def build_bin(world: World, spec: BinSpec, rng: np.random.Generator) -> BinScene:
-    """Floor, walls and ``spec.count`` objects dropped in and left to rest."""
+def _drop(world: World, spec: BinSpec, rng: np.random.Generator) -> tuple[list[int], bool]:
     friction = world.config.lateral_friction if spec.friction is None else spec.friction
-    floor = world.add_plane(0.0, friction=friction)
-    walls = _walls(world, spec)
     objects = []
     for T in drop_poses(spec, rng):
         body = world.load_urdf(spec.urdf, T)
         world.set_friction(body, friction, links=world.link_indices(body))
         objects.append(body)
-    settled = settle(world, objects, spec.settle_seconds)
+    return objects, settle(world, objects, spec.settle_seconds)
+
+
+def build_bin(world: World, spec: BinSpec, rng: np.random.Generator) -> BinScene:
+    """Floor, walls and ``spec.count`` objects dropped in and left to rest."""
+    friction = world.config.lateral_friction if spec.friction is None else spec.friction
+    floor = world.add_plane(0.0, friction=friction)
+    walls = _walls(world, spec)
+    objects, settled = _drop(world, spec, rng)
     return BinScene(floor=floor, walls=walls, objects=objects, spec=spec, settled=settled)
+
+
+def refill(world: World, scene: BinScene, rng: np.random.Generator) -> None:
+    """Take every object out of the bin and drop a new set in (fresh random poses)."""
+    for body in scene.objects:
+        world.remove_body(body)
+    scene.objects, scene.settled = _drop(world, scene.spec, rng)

@@ -5,8 +5,9 @@ random draw from ``trial.rng()``):
 
 - ``grasp_trial``: a fresh bin of objects (``manipcli.sim.bin_scene``), one blind
   open-loop grasp, and the record of ``manip collect grasps``;
-- ``task_trial``: grasps from a fresh bin until exactly one object is held (at most
-  ``max_attempts`` grasps, the later ones in the same bin, as the paper's robot did),
+- ``task_trial``: grasps until exactly one object is held (at most ``max_attempts``
+  grasps, each from a freshly refilled bin, so that they follow the distribution of
+  ``grasp_trial``'s),
   chooses p (x + ε, or the predictor's best action from z), runs the task plugin's
   action a_p and lets physics judge it.
 
@@ -210,16 +211,17 @@ def blind_grasp(
     start = float(g["start_height"])
     T_above = _T_down(x, y, yaw, start)
     if state is None:
-        state = hand.spawn(world, T_above)
+        state = hand.spawn(world, T_above)  # spawns open
     else:
         world.set_body_pose(state.body, T_above)
         hand.move_to(world, state, T_above)
-    hand.open(world, state)
-    wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]))
+        hand.open(world, state)
+        wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]), speed_tol=0.05)
     speed = float(g["speed"])
     move_linear(world, hand, state, _T_down(x, y, yaw, float(g["grasp_height"])), speed=speed)
     hand.close(world, state)
-    wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]))
+    # fingers squeezing an object jitter by a few mrad/s: 0.05 rad/s counts as stopped
+    wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]), speed_tol=0.05)
     T_lift = _T_down(x, y, yaw, float(g["grasp_height"]) + float(g["lift_height"]))
     move_linear(world, hand, state, T_lift, speed=speed)
     world.step(world.steps_for(float(g["hold_seconds"])))
@@ -288,7 +290,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
     "predicted", "failure", "s", "height", "tilt"}`` (contract in
     docs/post-grasp.md). success is None when no single object could be grasped.
     """
-    from manipcli.sim.bin_scene import settle
+    from manipcli.sim.bin_scene import refill
 
     rng = trial.rng()
     payload = trial.payload
@@ -323,9 +325,13 @@ def task_trial(trial: Trial) -> dict[str, Any]:
             state, held = blind_grasp(world, hand, scene, payload, rng, state)
             if len(held) == 1:
                 break
-            hand.open(world, state)  # let go over the bin and try again
+            # a fresh pile for the next attempt, so that every grasp of a task trial comes
+            # from the same distribution as those of `collect grasps`
+            hand.open(world, state)
+            world.set_body_pose(state.body, _T_down(0.0, 0.0, 0.0, 0.4))
+            hand.move_to(world, state, _T_down(0.0, 0.0, 0.0, 0.4))
             set_physics(world, payload["settle"]["timestep"], payload["settle"]["iterations"])
-            settle(world, scene.objects, 0.5)
+            refill(world, scene, rng)
             set_physics(world, payload["sim"]["timestep"], payload["sim"]["solver_iterations"])
         out["n_held"] = len(held)
         z = _encoders(hand, world, state, rng)

@@ -86,18 +86,25 @@ def release(
     *,
     retract: float,
     wait: float,
-    speed: float = 0.2,
+    loosen: float = 0.4,
+    speed: float = 0.3,
 ) -> None:
-    """Open the fingers, back the hand away along its approach axis by ``retract`` m at
-    ``speed`` m/s, then let the world run ``wait`` s."""
+    """Let go of the object without knocking it: loosen every finger by ``loosen`` rad
+    (a preshape of the current encoder readings minus ``loosen``: fingers that open towards
+    smaller angles, as the simple hand's do), slide the hand straight up by ``retract`` m at
+    ``speed`` m/s (off the top of an object standing below it), open fully, then let the
+    world run ``wait`` s."""
     from manipcli.sim.hand_motion import move_linear, wait_fingers
 
-    hand.open(world, state)
-    wait_fingers(world, hand, state, max_seconds=0.5)
+    q = hand.encoders(world, state)
+    loose = {j: float(v) - loosen for j, v in zip(hand.finger_joints, q, strict=True)}
+    hand.open(world, state, loose)
+    wait_fingers(world, hand, state, max_seconds=0.3, speed_tol=0.05)
     T = hand.pose(world, state)
-    back = T.copy()
-    back[:3, 3] -= retract * T[:3, 2]
-    move_linear(world, hand, state, back, speed=speed, T_world_start=T)
+    up = T.copy()
+    up[2, 3] += retract
+    move_linear(world, hand, state, up, speed=speed, T_world_start=T)
+    hand.open(world, state)
     world.step(world.steps_for(wait))
 
 

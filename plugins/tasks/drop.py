@@ -30,7 +30,9 @@ class DropConfig(BaseModel):
     clearance: float = Field(
         0.02, ge=0, description="Height of the object's longest possible end above the plate (m)."
     )
-    retract: float = Field(0.06, gt=0, description="How far the hand backs away on release (m).")
+    retract: float = Field(
+        0.1, gt=0, description="How far the hand slides up after loosening its grip (m)."
+    )
     wait: float = Field(0.6, gt=0, description="Seconds the object gets to fall through.")
     perturb: tuple[float, float] = Field(
         (0.03, 0.6), description="Default --perturb half-ranges Δr (m), Δθ (rad)."

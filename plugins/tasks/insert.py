@@ -27,8 +27,8 @@ class InsertConfig(BaseModel):
     block_height: float = Field(0.08, gt=0, description="Height of the block's top face (m).")
     block_size: float = Field(0.1, gt=0, description="Side of the square block (m).")
     hole: float = Field(0.034, gt=0, description="Side of the square hole (m).")
-    hole_depth: float = Field(0.03, gt=0, description="Depth of the hole (m).")
-    depth: float = Field(0.02, gt=0, description="Insertion depth that counts as success (m).")
+    hole_depth: float = Field(0.02, gt=0, description="Depth of the hole (m).")
+    depth: float = Field(0.01, gt=0, description="Insertion depth that counts as success (m).")
     clearance: float = Field(
         0.03, ge=0, description="Start height of the object's longest possible end above it (m)."
     )

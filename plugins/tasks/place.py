@@ -31,7 +31,9 @@ class PlaceConfig(BaseModel):
     )
     speed: float = Field(0.25, gt=0, description="Speed of the guarded descent (m/s).")
     guard_force: float = Field(0.5, gt=0, description="Contact force that stops the descent (N).")
-    retract: float = Field(0.08, gt=0, description="How far the hand backs away after release (m).")
+    retract: float = Field(
+        0.14, gt=0, description="How far the hand slides up after loosening its grip (m)."
+    )
     wait: float = Field(0.8, gt=0, description="Seconds the object must keep standing.")
     max_tilt: float = Field(0.2, gt=0, description="Largest tilt from vertical that stands (rad).")
     perturb: tuple[float, float] = Field(
