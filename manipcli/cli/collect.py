@@ -8,6 +8,7 @@ app = typer.Typer(
     help="Collect post-grasp data: blind grasps from a bin (grasps) and perturbed or "
     "predicted task trials (task).",
     no_args_is_help=True,
+    add_completion=False,
 )
 
 STATE = {

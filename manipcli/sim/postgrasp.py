@@ -197,17 +197,29 @@ def held_objects(world: Any, hand_state: Any, objects: list[int], payload: dict)
     return out
 
 
+def grasp_pose(payload: dict, rng: np.random.Generator) -> tuple[float, float, float]:
+    """The blind grasp's random (x, y, yaw): a uniform point of the bin's central region."""
+    hx, hy = payload["grasp"]["region"]
+    x, y = rng.uniform(-1.0, 1.0, size=2) * np.array([hx, hy])
+    return float(x), float(y), float(rng.uniform(0.0, np.pi))
+
+
 def blind_grasp(
-    world: Any, hand: Any, scene: Any, payload: dict, rng: np.random.Generator, state: Any = None
+    world: Any,
+    hand: Any,
+    scene: Any,
+    payload: dict,
+    rng: np.random.Generator,
+    state: Any = None,
+    pose: tuple[float, float, float] | None = None,
 ) -> tuple[Any, list[int]]:
     """One open-loop grasp from the bin; (hand state, held objects). Spawns the hand
-    on the first call (``state`` None); later calls reuse it."""
+    on the first call (``state`` None); later calls reuse it. ``pose`` (x, y, yaw) is
+    drawn from ``rng`` unless given."""
     from manipcli.sim.hand_motion import move_linear, wait_fingers
 
     g = payload["grasp"]
-    hx, hy = g["region"]
-    x, y = rng.uniform(-1.0, 1.0, size=2) * np.array([hx, hy])
-    yaw = rng.uniform(0.0, np.pi)
+    x, y, yaw = grasp_pose(payload, rng) if pose is None else pose
     start = float(g["start_height"])
     T_above = _T_down(x, y, yaw, start)
     if state is None:
@@ -318,21 +330,24 @@ def task_trial(trial: Trial) -> dict[str, Any]:
     }
     with _world(payload) as world:
         scene = _bin(world, payload, rng)
-        state = None
+        park = _T_down(0.0, 0.0, 0.0, 0.4)
+        state = hand.spawn(world, park)
         held: list[int] = []
+        coarse = (payload["settle"]["timestep"], payload["settle"]["iterations"])
+        fine = (payload["sim"]["timestep"], payload["sim"]["solver_iterations"])
         for attempt in range(1, int(payload["grasp"]["max_attempts"]) + 1):
             out["attempts"] = attempt
-            state, held = blind_grasp(world, hand, scene, payload, rng, state)
+            _, held = blind_grasp(world, hand, scene, payload, rng, state)
             if len(held) == 1:
                 break
             # a fresh pile for the next attempt, so that every grasp of a task trial comes
             # from the same distribution as those of `collect grasps`
             hand.open(world, state)
-            world.set_body_pose(state.body, _T_down(0.0, 0.0, 0.0, 0.4))
-            hand.move_to(world, state, _T_down(0.0, 0.0, 0.0, 0.4))
-            set_physics(world, payload["settle"]["timestep"], payload["settle"]["iterations"])
+            world.set_body_pose(state.body, park)
+            hand.move_to(world, state, park)
+            set_physics(world, *coarse)
             refill(world, scene, rng)
-            set_physics(world, payload["sim"]["timestep"], payload["sim"]["solver_iterations"])
+            set_physics(world, *fine)
         out["n_held"] = len(held)
         z = _encoders(hand, world, state, rng)
         out["z"] = [float(v) for v in z]
