@@ -1,7 +1,7 @@
 """Figures of post-grasp data collection: trials per second per worker.
 
 Trials run in this process, one after another (what one worker of the local executor
-does), with the default config: the simple hand, a bin of six markers. Target (issue 5):
+does), with the default config: the simple hand, a bin of four markers. Target (issue 5):
 8,000 grasps and 1,000 trials of each of three tasks in at most 30 minutes on 2 cores,
 i.e. roughly 8000 / r_g + 3000 / r_t <= 3600 worker-seconds.
 """
@@ -54,7 +54,7 @@ def _rate(fn, payload: dict, seed: int) -> float:
 
 @figure("collect_grasps_rate", "trials/s", repeat=2)
 def collect_grasps_rate() -> float:
-    """Blind bin grasps per second per worker (fresh bin of six markers per trial)."""
+    """Blind bin grasps per second per worker (a fresh bin of markers per trial)."""
     from manipcli.sim.postgrasp import grasp_trial
 
     return _rate(grasp_trial, _payloads()[0], seed=1)
