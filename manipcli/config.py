@@ -208,6 +208,119 @@ class AnalyseConfig(Section):
     dpi: int = Field(110, ge=30, le=600, description="Resolution of analyse's PNG figures.")
 
 
+class BinConfig(Section):
+    """The bin that blind grasps pick from (post-grasp system)."""
+
+    count: int = Field(4, ge=1, le=40, description="Objects dropped into the bin per trial.")
+    inner_size: list[float] = Field(
+        [0.22, 0.18], description="Inner size x, y of the bin (m); walls and floor are static."
+    )
+    wall_height: float = Field(0.06, gt=0, description="Height of the bin's walls (m).")
+    settle_seconds: float = Field(
+        1.0, gt=0, description="Longest the dropped objects get to come to rest (s)."
+    )
+
+
+class BlindGraspConfig(Section):
+    """The scripted open-loop grasp from the bin (post-grasp system)."""
+
+    region: list[float] = Field(
+        [0.05, 0.04],
+        description="Half-ranges x, y (m) of the random grasp point around the bin centre.",
+    )
+    start_height: float = Field(0.15, gt=0, description="Palm height where the descent starts (m).")
+    grasp_height: float = Field(
+        0.075, gt=0, description="Palm height where the hand closes (fingertips near the floor, m)."
+    )
+    lift_height: float = Field(0.13, gt=0, description="How far the hand lifts after closing (m).")
+    speed: float = Field(0.4, gt=0, description="Speed of the descent and the lift (m/s).")
+    close_seconds: float = Field(
+        0.8, gt=0, description="Longest wait for the closing fingers to stop (s)."
+    )
+    hold_seconds: float = Field(
+        0.2, gt=0, description="Still hold after the lift, before judging what is held (s)."
+    )
+    held_margin: float = Field(
+        0.03, ge=0, description="An object is held when its centre is this far above the walls (m)."
+    )
+    max_attempts: int = Field(
+        10, ge=1, description="collect task: grasps tried (each from a refilled bin) per trial."
+    )
+    settle_seconds: float = Field(
+        0.1, ge=0, description="Physics after moving the held object to a task's start (s)."
+    )
+
+
+class CollectConfig(Section):
+    """``manip collect``: blind grasps and perturbed or predicted task trials."""
+
+    hand: str = Field("simple-hand", description="Hand plugin that grasps from the bin.")
+    object: str = Field("marker", description="Object model that fills the bin.")
+    bin: BinConfig = BinConfig()
+    grasp: BlindGraspConfig = BlindGraspConfig()
+    timestep: float = Field(
+        1.0 / 240.0,
+        gt=0,
+        description="Physics step of grasping and tasks (s); a hand squeezing a 15 g marker "
+        "against its palm needs 1/240 s and many solver iterations, or the marker sinks in.",
+    )
+    solver_iterations: int = Field(
+        80, ge=1, description="Constraint solver iterations per step while grasping and in tasks."
+    )
+    settle_timestep: float = Field(
+        1.0 / 120.0, gt=0, description="Physics step while the dropped objects settle (s)."
+    )
+    settle_iterations: int = Field(
+        10, ge=1, description="Solver iterations per step while the dropped objects settle."
+    )
+    axis_height: float = Field(
+        0.015,
+        gt=0,
+        description="The actions' assumed height of the object's axis above the palm (m).",
+    )
+
+
+class PostGraspConfig(Section):
+    """The post-grasp statistical framework (collect, fit-sensing, fit-task)."""
+
+    collect: CollectConfig = CollectConfig()
+
+
+class FitConfig(Section):
+    """``manip fit-sensing`` and ``manip fit-task``: the post-grasp statistical models."""
+
+    models_dir: Path = Field(
+        Path("models"), description="Default folder of fitted models (sensing, task-<T>)."
+    )
+    grid: str = Field(
+        "81x90", description="Posterior grid NRxNTHETA over r (symmetric about 0) and θ (period π)."
+    )
+    holdout: float = Field(
+        0.2, ge=0, lt=1, description="Fraction of held grasps kept out of the fit to evaluate it."
+    )
+    min_grasps: int = Field(30, ge=8, description="Fewest held grasps fit-sensing accepts.")
+    min_trials: int = Field(30, ge=4, description="Fewest perturbed task trials fit-task accepts.")
+    topology: Literal["mobius", "cylinder"] = Field(
+        "mobius",
+        description="State space of x = (r, θ) when the runs do not record it "
+        "(mobius: (r, θ) is (-r, θ + π)).",
+    )
+    gp_optimise: int = Field(
+        200, ge=10, description="Points per sensing GP used to fit its hyperparameters."
+    )
+    task_gp_optimise: int = Field(
+        600, ge=10, description="Trials used to fit the hyperparameters of the φ(ε) GP."
+    )
+    gp_max_train: int = Field(1500, ge=10, description="At most this many points per GP solve.")
+    variance_floor: float = Field(
+        0.01, gt=0, description="σ² floor as a fraction of a sensor's mean squared residual."
+    )
+    kde_grid: int = Field(256, ge=16, description="Bins per axis of Botev's bandwidth selector.")
+    std_curve_points: int = Field(
+        8, ge=1, description="Points of fit-task's predictive std vs number of trials curve."
+    )
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -222,6 +335,8 @@ class ManipConfig(Section):
     record_grasp: RecordGraspConfig = RecordGraspConfig()
     tactile: TactileConfig = TactileConfig()
     analyse: AnalyseConfig = AnalyseConfig()
+    postgrasp: PostGraspConfig = PostGraspConfig()
+    fit: FitConfig = FitConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

@@ -14,6 +14,9 @@ def test_help_lists_the_delivered_subcommands(manip):
         "precompute-wrt",
         "simulate-tactile",
         "analyse",
+        "collect",
+        "fit-sensing",
+        "fit-task",
         "plugins",
         "config",
     ):
