@@ -401,7 +401,7 @@ def test_lattice_reads_are_the_shifted_reads_up_to_the_rounded_offset(models):
     from manipcli.tactile.precompute import _Field
 
     field = _Field(models["box"].sdf())
-    lattice = field.lattice((0.05, 0.05, 0.02))
+    lattice = field.lattice(0.06)  # offsets spanning up to 6 cm in one call
     rng = np.random.default_rng(4)
     q = (rng.uniform(-0.06, 0.06, (400, 3)) + (0, 0, 0.025)).astype(np.float32)
     d = rng.uniform(-0.03, 0.03, (150, 2)).astype(np.float32)
@@ -410,13 +410,15 @@ def test_lattice_reads_are_the_shifted_reads_up_to_the_rounded_offset(models):
     # the offset is rounded to 1/8 voxel: a read moves to the neighbouring voxel at most
     assert np.mean(got == ref) > 0.9
     np.testing.assert_allclose(got, ref, atol=1.01 * field.res)
-    # reads beyond the field's box but within the padding are its clipped reads
+    # reads beyond the field's box, near it or far, are its clipped reads
     hi = field.sdf.bounds[1]
     out = np.float32([[hi[0] + 0.01, 0.0, 0.02], [0.0, hi[1] + 0.015, 0.03]])
-    got = lattice.min_reads(out, lattice.offsets(d))
-    np.testing.assert_allclose(got, field.shifted(out, d).min(axis=1), atol=1.01 * field.res)
-    # beyond the padding: None (the caller falls back to ``shifted``)
-    assert lattice.min_reads(q + np.float32([0.12, 0.0, 0.0]), lattice.offsets(d)) is None
+    for shift in (0.0, 0.3):
+        pts = out + np.float32([shift, -shift, 0.05])
+        got = lattice.min_reads(pts, lattice.offsets(d))
+        np.testing.assert_allclose(got, field.shifted(pts, d).min(axis=1), atol=1.01 * field.res)
+    # offsets spanning more than the padding: None (the caller falls back to ``shifted``)
+    assert lattice.min_reads(q, lattice.offsets(np.float32([[-0.2, 0], [0.2, 0]]))) is None
 
 
 class _ReversedExecutor:

@@ -143,10 +143,11 @@ class _Field:
         flat += i[2]
         return self.flat[flat]
 
-    def lattice(self, reach: Sequence[float]) -> _Lattice:
-        """The field padded by ``reach`` (m) per axis on both sides, for
-        ``_Lattice.min_reads`` (the last one is cached)."""
-        pad = tuple(int(math.ceil(max(r, 0.0) / self.res)) + 1 for r in reach)
+    def lattice(self, span: float) -> _Lattice:
+        """The field padded in x and y for ``_Lattice.min_reads`` of offsets spanning up to
+        ``span`` (m) per axis in one call (the last one is cached)."""
+        p = int(math.ceil(max(span, 0.0) / self.res)) + 3
+        pad = (p, p, 0)
         cache = self.__dict__.setdefault("_lattices", {})
         if pad not in cache:
             cache.clear()  # one at a time: they can be large
@@ -169,8 +170,9 @@ class _Field:
 class _Lattice:
     """Nearest reads of a ``_Field`` at many points, each shifted by many x-y offsets.
 
-    The field is padded with its edge values (so reads within the padding equal the
-    field's clipped reads) and an offset d is split once into whole voxels and a fraction
+    The field is padded in x and y with its edge values (so reads within the padding equal
+    the field's clipped reads; the padding need only span the offsets of one call, see
+    ``min_reads``) and an offset d is split once into whole voxels and a fraction
     rounded to 1/Q voxel, so that the flat index of point p shifted by -d is
     ``base[class(d), p] - whole(d)``: one table of Q² rows per set of points, one row copy
     and one subtraction per (offset, point) instead of per-axis arithmetic. The read is
@@ -208,7 +210,7 @@ class _Lattice:
         self, q: np.ndarray, offsets: tuple[np.ndarray, np.ndarray, np.ndarray]
     ) -> np.ndarray | None:
         """min over the points q (m, 3) of the reads at q - (d, 0), for each of the offsets
-        (``offsets(d)``, n of them) -> (n,) float32; None when some read would fall beyond
+        (``offsets(d)``, n of them) -> (n,) float32; None when the offsets span more than
         the padding (the caller then uses ``_Field.shifted``)."""
         whole, dflat, cls = offsets
         Q = self.Q
@@ -217,13 +219,21 @@ class _Lattice:
         iq = np.floor(u)
         frac = u - iq
         iq = iq.astype(np.int64) + self.pad
-        # every read is at iq - whole - {0, 1} per x-y axis, iq in z
-        lo = iq[:, :2].min(axis=0) - whole.max(axis=0) - 1
-        hi = iq[:, :2].max(axis=0) - whole.min(axis=0)
+        # z is not shifted: clipped as the field clips
+        np.clip(iq[:, 2], 0, self.hi[2], out=iq[:, 2])
+        # every x-y read is at iq - whole - {0, 1}. A point all of whose reads along an
+        # axis fall beyond one face of the field's box reads that face's values whatever
+        # its distance: it is moved to the nearest index doing the same, so the padding
+        # only has to span the offsets
+        wmin, wmax = whole.min(axis=0), whole.max(axis=0)
+        for a in (0, 1):
+            first, last = self.pad[a], self.pad[a] + self.field.hi[a]  # the box's faces
+            np.minimum(iq[:, a], last + wmax[a] + 1, out=iq[:, a])
+            np.maximum(iq[:, a], first + wmin[a], out=iq[:, a])
+        lo = iq[:, :2].min(axis=0) - wmax - 1
+        hi = iq[:, :2].max(axis=0) - wmin
         if (lo < 0).any() or (hi > self.hi[:2]).any():
-            return None
-        if iq[:, 2].min() < 0 or iq[:, 2].max() > self.hi[2]:
-            return None
+            return None  # offsets wider than the padding
         base = (iq @ self.strides).astype(np.int32)  # (m,)
         steps = np.arange(Q) / Q
         # floor(u - whole - c/Q) = iq - whole - [frac < c/Q], per axis
@@ -427,16 +437,6 @@ def compute_table(
     # are "not near": at least pad from the object wherever it is
     pad = 0.04
     near_xy = rho + reach + pad
-    # the lattice reads of the path: points within near_xy (x-y) and pad (z) of the object,
-    # shifted by up to reach
-    lo, hi = model.sdf().bounds
-    lattice = field.lattice(
-        (
-            near_xy + reach - min(-lo[0], hi[0]),
-            near_xy + reach - min(-lo[1], hi[1]),
-            max(lo[2] - (zlo - pad), (zhi + pad) - hi[2]),
-        )
-    )
 
     K, S, F = len(path_u), len(hand.sensors), len(closing)
     n = len(D)
@@ -458,6 +458,8 @@ def compute_table(
         members = np.nonzero(label == b)[0]
         dc = 0.5 * (D[members].min(0) + D[members].max(0))
         blocks.append((dc, float(np.linalg.norm(D[members] - dc, axis=1).max()), b))
+    # the lattice reads of the path: one block's offsets at a time, rotated by θ
+    lattice = field.lattice(2.0 * max(r for _, r, _ in blocks))
     # small products: BLAS threads would only wait for cores here
     with _one_blas_thread():
         for ti, theta in enumerate(uniq):
