@@ -77,6 +77,7 @@ def tactile_inputs(inv: Invocation, obj: str, hand: str):
     "reorientation) for a hand and compute each one's table of nominal observations over a "
     "grid of relative poses (true pose in the estimated pose's frame). Tables whose inputs "
     "did not change are kept.",
+    option_paths={"workers": "executor.workers", "executor_name": "executor.name"},
 )
 def precompute_wrt(
     inv: Invocation,
@@ -87,6 +88,12 @@ def precompute_wrt(
         None, "--extent", help="Half-ranges x,y,θ in m, m, rad (config tactile.extent)."
     ),
     force: bool = typer.Option(False, "--force", help="Recompute tables even when current."),
+    workers: int | None = typer.Option(
+        None, "--workers", min=1, help="Worker processes (one WRT each)."
+    ),
+    executor_name: str | None = typer.Option(
+        None, "--executor", help="Executor plugin: local, dask."
+    ),
 ) -> dict:
     cfg = inv.config.tactile
     n = parse_grid(grid or cfg.grid)
@@ -115,7 +122,17 @@ def precompute_wrt(
         def progress(i: int, total: int, name: str) -> None:
             bar.update(task, completed=i, description=f"table {name}" if name else "done")
 
-        results = ensure_tables(cfg.tables_dir, model, hand_obj, wrts, spec, progress, force=force)
+        with inv.executor() as executor:
+            results = ensure_tables(
+                cfg.tables_dir,
+                model,
+                hand_obj,
+                wrts,
+                spec,
+                progress,
+                force=force,
+                executor=executor,
+            )
 
     rows = []
     for wrt, (name, seconds, path) in zip(wrts, results, strict=True):

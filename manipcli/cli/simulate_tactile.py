@@ -126,7 +126,8 @@ def simulate_tactile(
     wrts, wrt_file = current_wrts(cfg.tables_dir, model, hand_obj, database, cfg.wrt)
     inv.artifact(wrt_file)
     t = time.perf_counter()
-    tables = ensure_tables(cfg.tables_dir, model, hand_obj, wrts, spec)
+    with inv.executor() as executor:
+        tables = ensure_tables(cfg.tables_dir, model, hand_obj, wrts, spec, executor=executor)
     computed = [name for name, seconds, _ in tables if seconds > 0]
     if computed:
         inv.info(f"computed {len(computed)} observation tables in {time.perf_counter() - t:.1f} s")

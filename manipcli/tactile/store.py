@@ -61,13 +61,15 @@ def ensure_tables(
     progress: Callable[[int, int, str], None] | None = None,
     *,
     force: bool = False,
+    executor: Any | None = None,
 ) -> list[tuple[str, float, Path]]:
-    """Every WRT's table on ``spec``, computed only where missing or stale.
+    """Every WRT's table on ``spec``, computed only where missing or stale (one WRT per
+    ``executor`` item when one is given; the tables do not depend on it).
 
     [(wrt name, seconds spent computing (0 if kept), table path)].
     """
     out = tables_dir(root, model.name, hand.name, spec)
-    return precompute_all(model, hand, wrts, spec, out, progress, force=force)
+    return precompute_all(model, hand, wrts, spec, out, progress, force=force, executor=executor)
 
 
 def load_set(root: Path | str, obj: str, hand: str) -> WRTSet:
