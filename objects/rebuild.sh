@@ -18,14 +18,23 @@ for name in "${names[@]}"; do
   manip model-object "$name" --composite "objects/$name/source.toml" --out objects --runs-dir "$runs" -q
   rm -f "grasps/$name.toml"
   manip record-grasp "$name" --hand parallel-jaw --sample 24 --verify --seed 1 --runs-dir "$runs" -q
-  # the tactile paper's objects also get Barrett hand grasps: their goal grasps
-  case " $TACTILE " in *" $name "*)
-    manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 --runs-dir "$runs" -q ;;
+  # the tactile paper's objects also get Barrett hand grasps: their goal grasps; the
+  # conveyor's objects too (the tactile system accepts every object with one)
+  case " $TACTILE " in
+    *" $name "*)
+      manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 --runs-dir "$runs" -q ;;
+    *)
+      [ "$name" = marker ] || \
+        manip record-grasp "$name" --hand barrett --sample 20 --verify --runs-dir "$runs" -q ;;
   esac
   # where sampling finds no Barrett grasp, goal grasps chosen by hand (the paper's were demonstrated)
   case "$name" in
     mug) manip record-grasp mug --hand barrett --grasp "0 0 0.14 3.14159 0 0" \
            --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q ;;
+    cooler) manip record-grasp cooler --hand barrett --grasp "0 0.02 0.29 1.5708 0 0" \
+           --verify --runs-dir "$runs" -q ;;
+    pitcher) manip record-grasp pitcher --hand barrett --grasp "-0.2 0 0.135 0 1.5708 0" \
+           --verify --runs-dir "$runs" -q ;;
   esac
 done
 rm -rf "$runs"

@@ -54,13 +54,19 @@ def test_only_the_documented_objects_lack_parallel_jaw_grasps(resolved):
 TACTILE = {"box", "can", "cup", "teacup", "drill", "pitcher", "cooler", "bottle", "bowl", "mug"}
 
 
-def test_every_tactile_object_has_a_verified_barrett_goal_grasp(resolved):
+# objects/README.md: the 1.9 cm marker lying on the table is too thin for the Barrett's
+# fingers to close on without their tips on the table
+WITHOUT_BARRETT = {"marker"}
+
+
+def test_every_object_but_the_marker_has_a_verified_barrett_goal_grasp(resolved):
     lacking = {
         n
-        for n in TACTILE
+        for n in SPECS
         if not any(g.verified for g in load_database(find_grasps(n, resolved)).for_hand("barrett"))
     }
-    assert lacking == set()
+    assert lacking == WITHOUT_BARRETT
+    assert not lacking & TACTILE
 
 
 @pytest.mark.parametrize("name", SPECS)
