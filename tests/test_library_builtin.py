@@ -60,11 +60,11 @@ WITHOUT_BARRETT = {"marker"}
 
 
 def test_every_object_but_the_marker_has_a_verified_barrett_goal_grasp(resolved):
-    lacking = {
-        n
-        for n in SPECS
-        if not any(g.verified for g in load_database(find_grasps(n, resolved)).for_hand("barrett"))
-    }
+    def has_barrett(name):
+        path = find_grasps(name, resolved)
+        return path is not None and any(g.verified for g in load_database(path).for_hand("barrett"))
+
+    lacking = {n for n in SPECS if not has_barrett(n)}
     assert lacking == WITHOUT_BARRETT
     assert not lacking & TACTILE
 
