@@ -177,6 +177,101 @@ class TactileConfig(Section):
     wrt: WRTConfig = WRTConfig()
 
 
+class PerceptionConfig(Section):
+    """The conveyor system's perception and tracking (paper section III)."""
+
+    stride: int = Field(
+        2, ge=1, le=8, description="Use every stride-th pixel of each image row and column."
+    )
+    surface_period: float = Field(
+        10.0, gt=0, description="Re-estimate the work surface this often (s of frame time)."
+    )
+    surface_min_height: float = Field(
+        0.1, description="Ignore points below this height (m, the floor) when finding the surface."
+    )
+    surface_band: float = Field(
+        0.02, gt=0, description="Surface inliers lie within a band this thick in height (m)."
+    )
+    surface_min_fraction: float = Field(
+        0.1, gt=0, le=1, description="Least fraction of valid points a surface must hold."
+    )
+    above_min: float = Field(
+        0.008, ge=0, description="Points lower than this above the surface are dropped (m)."
+    )
+    above_max: float = Field(
+        0.5, gt=0, description="Points higher than this above the surface are dropped (m)."
+    )
+    edge_margin: float = Field(
+        0.01, ge=0, description="Points this close to the surface's side edges are dropped (m)."
+    )
+    cluster_bin: float = Field(
+        0.01, gt=0, description="Histogram bin along the belt direction for clustering (m)."
+    )
+    cluster_gap: float = Field(
+        0.02, ge=0, description="Empty stretch along the belt that separates two clusters (m)."
+    )
+    cluster_min_points: int = Field(
+        40, ge=1, description="Clusters with fewer points are ignored (at the decimated stride)."
+    )
+    hue_tolerance_deg: float = Field(
+        25.0, gt=0, le=180, description="Coarse recognition: largest hue difference (degrees)."
+    )
+    min_saturation: float = Field(
+        0.25, ge=0, le=1, description="Colour statistics use only pixels at least this saturated."
+    )
+    height_tolerance: float = Field(
+        0.04, ge=0, description="Coarse recognition: largest height difference to the model (m)."
+    )
+    extent_tolerance: float = Field(
+        0.04, ge=0, description="Coarse recognition: slack on the horizontal extent (m)."
+    )
+    max_points: int = Field(
+        300, ge=10, description="Localization uses at most this many points of a cluster."
+    )
+    truncation: float = Field(
+        0.02, gt=0, description="The distance-field cost is truncated at this distance (m)."
+    )
+    yaw_starts: int = Field(
+        12, ge=1, description="Initial yaws tried per symmetry period (batch, best refined)."
+    )
+    method: Literal["dogbox", "trf"] = Field(
+        "dogbox", description="scipy least_squares trust-region method (dogbox: a dogleg)."
+    )
+    max_evaluations: int = Field(
+        40, ge=2, description="Most cost evaluations of one localization."
+    )
+    accept_mean_distance: float = Field(
+        0.006, gt=0, description="Accept a localization when its mean point distance is below (m)."
+    )
+    position_sigma: float = Field(
+        0.004, gt=0, description="Tracking: measurement noise of a detection's x and y (m)."
+    )
+    acceleration_sigma: float = Field(
+        0.05, ge=0, description="Tracking: process noise, white acceleration density (m/s²)."
+    )
+    initial_velocity_sigma: float = Field(
+        0.5, gt=0, description="Tracking: velocity σ of the first track (m/s)."
+    )
+    gate: float = Field(
+        16.0, gt=0, description="Tracking: largest squared Mahalanobis distance of a match."
+    )
+    gap_penalty: float = Field(
+        4.0, ge=0, description="Tracking: alignment score of a skip (a missed or a new object)."
+    )
+    track_timeout: float = Field(
+        1.0, gt=0, description="Tracking: drop a track not observed for this long (s)."
+    )
+    report_after: int = Field(
+        3, ge=1, description="Tracking: report a track after this many observations."
+    )
+    yaw_history: int = Field(
+        10, ge=1, description="Tracking: the RANSAC yaw uses this many recent yaw estimates."
+    )
+    yaw_inlier_deg: float = Field(
+        8.0, gt=0, description="Tracking: RANSAC inlier tolerance of a yaw estimate (degrees)."
+    )
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 

@@ -1,0 +1,1 @@
+"""The conveyor pick-and-place system (Cowley et al.): perception, tracking, manipulation."""
