@@ -234,12 +234,11 @@ class PerceptionConfig(Section):
     yaw_starts: int = Field(
         12, ge=1, description="Initial yaws tried per symmetry period (batch, best refined)."
     )
-    method: Literal["dogbox", "trf"] = Field(
-        "dogbox", description="scipy least_squares trust-region method (dogbox: a dogleg)."
+    method: Literal["dogleg", "dogbox", "trf"] = Field(
+        "dogleg",
+        description="Localization optimiser: Powell's dogleg, or scipy least_squares' method.",
     )
-    max_evaluations: int = Field(
-        40, ge=2, description="Most cost evaluations of one localization."
-    )
+    max_evaluations: int = Field(40, ge=2, description="Most cost evaluations of one localization.")
     accept_mean_distance: float = Field(
         0.006, gt=0, description="Accept a localization when its mean point distance is below (m)."
     )
