@@ -246,7 +246,7 @@ class PerceptionConfig(Section):
         0.004, gt=0, description="Tracking: measurement noise of a detection's x and y (m)."
     )
     acceleration_sigma: float = Field(
-        0.05, ge=0, description="Tracking: process noise, white acceleration density (m/s²)."
+        0.02, ge=0, description="Tracking: process noise, white acceleration density (m/s²)."
     )
     initial_velocity_sigma: float = Field(
         0.5, gt=0, description="Tracking: velocity σ of the first track (m/s)."
@@ -271,6 +271,69 @@ class PerceptionConfig(Section):
     )
 
 
+class ConveyorConfig(Section):
+    """The conveyor pick-and-place system (``simulate-conveyor``; paper sections IV, V)."""
+
+    belt_speed: float = Field(
+        0.33, ge=0, description="Belt surface speed in dynamic mode (m/s); the paper's top speed."
+    )
+    camera_rate: float = Field(
+        15.0, ge=10, le=30, description="Camera frame rate (Hz, the Kinect delivers 10 to 30)."
+    )
+    image_width: int = Field(640, ge=64, description="Rendered image width (px).")
+    image_height: int = Field(480, ge=48, description="Rendered image height (px).")
+    objects: list[str] = Field(
+        ["candlestick", "tallbottle", "shoe", "spritzer", "smallbasket", "bigbasket"],
+        description="Object types put on the belt, drawn uniformly per pick.",
+    )
+    planner: str = Field(
+        "ompl", description="Planner plugin (manip.planners): ompl, ompl:ALGORITHM or arastar."
+    )
+    planning_time: float = Field(
+        0.2, gt=0, description="Time limit of one planner call (s)."
+    )
+    speed_scale: float = Field(
+        0.8, gt=0, le=1, description="Fraction of the Panda's velocity/acceleration/jerk limits."
+    )
+    chase_angle_deg: float = Field(
+        60.0, ge=0, le=180, description="Reject grasps approaching within this angle of the "
+        "object's velocity (chase grasps)."
+    )
+    upright_tolerance_deg: float = Field(
+        10.0, gt=0, description="Largest tilt of the grasped object while placing (degrees)."
+    )
+    close_lead: float = Field(
+        0.15, ge=0, description="Start closing the fingers this long before the grasp pose (s)."
+    )
+    collision_margin: float = Field(
+        0.01, ge=0, description="Clearance the planner keeps from belt, bins and pedestals (m)."
+    )
+    entry_y: float = Field(
+        0.08, ge=0, description="Objects enter at a lateral offset uniform in ±entry_y (m)."
+    )
+    static_region: float = Field(
+        0.06, ge=0, description="Static mode: objects placed uniformly within ±this of the "
+        "workspace centre in x and y (m)."
+    )
+    detect_timeout: float = Field(
+        2.0, gt=0, description="Static mode: give up when no track is reported within (s)."
+    )
+    perception_latency: float = Field(
+        0.0, ge=0, description="Latency model: least time a frame's processing takes (s); "
+        "the simulation advances by max(this, the measured time)."
+    )
+    planning_latency: float = Field(
+        0.0, ge=0, description="Latency model: least time a planning round takes (s)."
+    )
+    clouds_per_pick: int = Field(
+        4, ge=0, description="Decimated point clouds per pick written to the run."
+    )
+    cloud_points: int = Field(
+        1500, ge=10, description="Points per logged cloud (decimated)."
+    )
+    perception: PerceptionConfig = PerceptionConfig()
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -284,6 +347,7 @@ class ManipConfig(Section):
     model_object: ModelObjectConfig = ModelObjectConfig()
     record_grasp: RecordGraspConfig = RecordGraspConfig()
     tactile: TactileConfig = TactileConfig()
+    conveyor: ConveyorConfig = ConveyorConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

@@ -6,8 +6,12 @@ pinhole model, and turns the returned depth buffer into metres along the optical
 No segmentation mask is given out: perception must find the objects itself.
 
 OpenGL's camera looks along -z with y up; the pinhole frame looks along +z with y down,
-so ``T_world_gl = T_world_camera @ diag(1, -1, -1, 1)``. The projection maps pixel
-centres (u, v) (integers, row 0 at the top) to the image as OpenCV's ``u = fx x/z + cx``.
+so ``T_world_gl = T_world_camera @ diag(1, -1, -1, 1)``. The projection makes pixel
+(u, v) (integers, row 0 at the top) the one OpenCV's ``u = fx x/z + cx, v = fy y/z + cy``
+names. TinyRenderer samples pixel (u, v) at the NDC point (2u/w - 1, 1 - 2(v+1)/h)
+(measured: with the textbook half-pixel centres, back-projected planes came out half a
+pixel's depth step off, 2 mm at 320×240; with these offsets the error is below 0.01 mm;
+tests/test_conveyor_perception.py checks it).
 """
 
 from __future__ import annotations
@@ -36,9 +40,9 @@ def projection_matrix(camera: CameraModel) -> list[float]:
     w, h, n, f = camera.width, camera.height, camera.near, camera.far
     P = np.zeros((4, 4))
     P[0, 0] = 2.0 * camera.fx / w
-    P[0, 2] = 1.0 - (2.0 * camera.cx + 1.0) / w
+    P[0, 2] = 1.0 - 2.0 * camera.cx / w
     P[1, 1] = 2.0 * camera.fy / h
-    P[1, 2] = (2.0 * camera.cy + 1.0) / h - 1.0
+    P[1, 2] = (2.0 * camera.cy + 2.0) / h - 1.0
     P[2, 2] = -(f + n) / (f - n)
     P[2, 3] = -2.0 * f * n / (f - n)
     P[3, 2] = -1.0
