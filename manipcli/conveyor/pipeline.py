@@ -1,0 +1,350 @@
+"""The manipulation pipeline of one arm (section IV): pick plan, place plan, return plan.
+
+``ArmPlanner`` holds one arm's kinematics, collision model and planner plugin. Given a
+track's arrival prediction it computes X_pg (``manipcli.conveyor.grasping``), sends the
+whole feasible pregrasp set to the planner as one goal set, shortcuts the path
+(``manipcli.conveyor.planning``), and times the pregrasp trajectory traj_p and the grasp
+trajectory traj_g (pregrasp → grasp → postgrasp) with ruckig
+(``manipcli.conveyor.timing``). The caller (the simulation loop) applies the paper's
+feasibility test with the wall-clock-honest t_now.
+
+The place motion keeps the hand upright: its roll and pitch (the direction of the grasped
+object's vertical) stay within ``upright_tolerance`` of their values at the postgrasp
+along the whole path, the paper's path constraint. It is first tried as a straight
+task-space move (position interpolated, yaw turned about the vertical) solved by IK at
+every step; if that is not feasible, the planner is asked with the constraint in
+``is_valid``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from manipcli.conveyor import panda
+from manipcli.conveyor.collision import ArmCollision
+from manipcli.conveyor.grasping import (
+    Arrival,
+    GraspTuple,
+    candidate_poses,
+    feasible_grasps,
+    symmetry_turns,
+)
+from manipcli.conveyor.planning import DEFAULT_RESOLUTION, path_valid, shortcut
+from manipcli.conveyor.timing import TimedTrajectory, time_parameterize
+from manipcli.extension_points import Planner, PlanningProblem, PlanResult
+from manipcli.grasps.database import Grasp
+from manipcli.transforms import rot_z
+
+
+class ArmKinematics:
+    """FK and limit-respecting IK of one Panda at ``T_world_base``, for planners.
+
+    ``ik(T, q_seed, theta=None)``: joints or None; with ``theta`` the redundant joint
+    (``redundant_joint``) is frozen at that value (the task-space lattice's θ).
+    ``accept(q)``: optional validity filter of IK answers (collision).
+    """
+
+    redundant_joint = panda.REDUNDANT_JOINT
+
+    def __init__(self, T_world_base: np.ndarray, accept=None) -> None:
+        self.T_world_base = np.asarray(T_world_base, dtype=float)
+        self.accept = accept
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        return panda.fk(q, self.T_world_base)
+
+    def ik(self, T: np.ndarray, q_seed: np.ndarray, theta: float | None = None):
+        seed = np.asarray(q_seed, dtype=float).copy()
+        frozen = None
+        if theta is not None:
+            if not panda.LOWER[self.redundant_joint] <= theta <= panda.UPPER[self.redundant_joint]:
+                return None
+            seed[self.redundant_joint] = theta
+            frozen = self.redundant_joint
+        q = panda.ik(T, seed, self.T_world_base, frozen=frozen, max_iterations=30)
+        if q is not None and self.accept is not None and not self.accept(q):
+            return None
+        return q
+
+
+@dataclass
+class ArmProblem(PlanningProblem):
+    """A ``PlanningProblem`` that also carries the arm's kinematics (for task-space planners)."""
+
+    kinematics: ArmKinematics | None = None
+
+
+@dataclass
+class PickPlan:
+    """The two trajectories of a pick, their predicted durations, and how they were found."""
+
+    tuple: GraspTuple
+    traj_p: TimedTrajectory
+    traj_g: TimedTrajectory  # pregrasp → grasp → postgrasp
+    d_pregrasp: float
+    d_grasp: float  # from the pregrasp until the grasp pose
+    path: np.ndarray  # (k, 7) shortcut pregrasp path
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def tilt(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle (rad) between the world vertical as seen in two hand orientations.
+
+    Zero when ``R_b`` is ``R_a`` turned about the world vertical only: the grasped
+    object stays upright.
+    """
+    za = R_a.T @ np.array([0.0, 0.0, 1.0])
+    zb = R_b.T @ np.array([0.0, 0.0, 1.0])
+    return float(np.arccos(np.clip(np.dot(za, zb), -1.0, 1.0)))
+
+
+class UprightValidity:
+    """Collision-free and upright: the world vertical in the hand frame stays within
+    ``tolerance`` (rad) of where it is in ``R_ref``. Callable, with a vectorised ``batch``."""
+
+    def __init__(self, collision: ArmCollision, R_ref: np.ndarray, tolerance: float) -> None:
+        self.collision = collision
+        self.z_ref = np.asarray(R_ref, dtype=float).T @ np.array([0.0, 0.0, 1.0])
+        self.cos_tol = float(np.cos(tolerance))
+
+    def __call__(self, q: np.ndarray) -> bool:
+        return bool(self.batch(np.asarray(q, dtype=float)[None])[0])
+
+    def batch(self, Q: np.ndarray) -> np.ndarray:
+        ok = self.collision.valid_batch(Q)
+        R = panda.link_frames_batch(Q, self.collision.T_world_base)[:, 7, :3, :3]
+        z = R[:, 2, :]  # the world vertical in each hand frame: row 2 of R
+        return ok & (z @ self.z_ref >= self.cos_tol)
+
+
+class ArmPlanner:
+    """One arm: waiting configuration, collision model, grasps → plans (module docstring)."""
+
+    def __init__(
+        self,
+        T_world_base: np.ndarray,
+        obstacles: list,
+        planner: Planner,
+        *,
+        q_wait: np.ndarray = panda.WAIT,
+        drop_point: np.ndarray | None = None,
+        margin: float = 0.01,
+        time_limit: float = 0.2,
+        speed_scale: float = 0.8,
+        chase_angle: float = np.deg2rad(60.0),
+        upright_tolerance: float = np.deg2rad(15.0),
+        max_tuples: int = 8,
+        resolution: float = DEFAULT_RESOLUTION,
+    ) -> None:
+        self.T_world_base = np.asarray(T_world_base, dtype=float)
+        self.obstacles = list(obstacles)
+        self.collision = ArmCollision(self.T_world_base, obstacles, margin=margin)
+        self.grasp_collision = ArmCollision(self.T_world_base, obstacles, margin=-0.005)
+        self.planner = planner
+        self.q_wait = np.asarray(q_wait, dtype=float)
+        self.drop_point = drop_point
+        self.time_limit = float(time_limit)
+        self.speed_scale = float(speed_scale)
+        self.chase_angle = float(chase_angle)
+        self.upright_tolerance = float(upright_tolerance)
+        self.max_tuples = int(max_tuples)
+        self.resolution = float(resolution)
+        self.kinematics = ArmKinematics(self.T_world_base, accept=self.collision.is_valid)
+
+    # ------------------------------------------------------------------ pick
+
+    def _ik_for_grasp(self, T: np.ndarray, q_seed: np.ndarray) -> np.ndarray | None:
+        q = panda.ik(T, q_seed, self.T_world_base)
+        if q is None:
+            return None
+        return q if self.grasp_collision.is_valid(q) else None
+
+    def grasp_set(
+        self, arrival: Arrival, grasps: list[Grasp], symmetry_order: int, z: float
+    ) -> tuple[list[GraspTuple], dict[str, int]]:
+        """X_pg for a predicted arrival (object frame on the surface at height ``z``)."""
+        cands = candidate_poses(grasps, arrival.T_world_obj(z), symmetry_turns(symmetry_order))
+        # most natural first: approaching away from the base, from above the grasp
+        out = np.array([arrival.x, arrival.y]) - self.T_world_base[:2, 3]
+        out /= max(float(np.linalg.norm(out)), 1e-9)
+
+        def natural(c) -> float:
+            a = c[3][:3, 3] - c[2][:3, 3]
+            a /= max(float(np.linalg.norm(a)), 1e-9)
+            return -(float(a[:2] @ out) - 0.5 * float(a[2]))
+
+        cands.sort(key=natural)
+        return feasible_grasps(
+            cands,
+            arrival.velocity,
+            self._ik_for_grasp,
+            self.q_wait,
+            self.chase_angle,
+            self.max_tuples,
+        )
+
+    def plan_pick(
+        self,
+        arrival: Arrival,
+        grasps: list[Grasp],
+        symmetry_order: int,
+        z: float,
+        rng: np.random.Generator,
+        q_start: np.ndarray | None = None,
+    ) -> tuple[PickPlan | None, dict[str, Any]]:
+        """traj_p and traj_g for the object, or None; info holds timings (ms) and counts."""
+        t0 = time.perf_counter()
+        start = self.q_wait if q_start is None else np.asarray(q_start, dtype=float)
+        tuples, counts = self.grasp_set(arrival, grasps, symmetry_order, z)
+        t1 = time.perf_counter()
+        info: dict[str, Any] = {"grasp_counts": counts, "grasp_ms": 1e3 * (t1 - t0)}
+        # the pregrasp must also be clear of the belt with the planner's margin
+        tuples = [g for g in tuples if self.collision.is_valid(g.q_pregrasp)]
+        if not tuples:
+            info["reason"] = "no feasible grasp"
+            return None, info
+        problem = ArmProblem(
+            start=start,
+            goals=[g.q_pregrasp for g in tuples],
+            lower=panda.LOWER,
+            upper=panda.UPPER,
+            is_valid=self.collision,
+            time_limit=self.time_limit,
+            resolution=self.resolution,
+            kinematics=self.kinematics,
+        )
+        result: PlanResult = self.planner.plan(problem, rng)
+        t2 = time.perf_counter()
+        info["planner_ms"] = 1e3 * (t2 - t1)
+        if result.path is None:
+            info["reason"] = "planner found no path"
+            info["planning_ms"] = 1e3 * (time.perf_counter() - t1)
+            return None, info
+        path = shortcut(result.path, self.collision, self.resolution)
+        t3 = time.perf_counter()
+        info["shortcut_ms"] = 1e3 * (t3 - t2)
+        info["planning_ms"] = 1e3 * (t3 - t1)  # planner + shortcutting, as the paper reports
+        chosen = tuples[int(result.goal_index)]
+        traj_p = time_parameterize(path, self.speed_scale)
+        traj_g = time_parameterize(
+            np.array([chosen.q_pregrasp, chosen.q_grasp, chosen.q_postgrasp]), self.speed_scale
+        )
+        info["timing_ms"] = 1e3 * (time.perf_counter() - t3)
+        info["waypoints"] = len(path)
+        info["goals"] = len(tuples)
+        plan = PickPlan(
+            tuple=chosen,
+            traj_p=traj_p,
+            traj_g=traj_g,
+            d_pregrasp=traj_p.duration,
+            d_grasp=traj_g.time_at_waypoint(1),
+            path=path,
+            info=dict(result.info),
+        )
+        return plan, info
+
+    # ------------------------------------------------------------------ place and return
+
+    def upright_valid(self, R_ref: np.ndarray, attached: np.ndarray | None) -> UprightValidity:
+        """``is_valid`` with the upright constraint relative to hand orientation ``R_ref``."""
+        col = ArmCollision(self.T_world_base, self.obstacles, self.collision.margin, attached)
+        return UprightValidity(col, R_ref, self.upright_tolerance)
+
+    def plan_place(
+        self,
+        q_post: np.ndarray,
+        rng: np.random.Generator,
+        attached: np.ndarray | None = None,
+    ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
+        """An upright trajectory from the postgrasp to above this arm's bin, or None.
+
+        The drop pose is the postgrasp orientation turned about the vertical by the
+        base's angle from grasp to bin. Tried in order: the straight joint-space move
+        (mostly the base joint turning, which keeps the hand upright), the same through a
+        configuration above the postgrasp, then the planner; every candidate is checked
+        against the upright constraint.
+        """
+        t0 = time.perf_counter()
+        q_post = np.asarray(q_post, dtype=float)
+        T0 = panda.fk(q_post, self.T_world_base)
+        is_valid = self.upright_valid(T0[:3, :3], attached)
+        base = self.T_world_base[:3, 3]
+        a0 = np.arctan2(T0[1, 3] - base[1], T0[0, 3] - base[0])
+        a1 = np.arctan2(self.drop_point[1] - base[1], self.drop_point[0] - base[0])
+        turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+        info: dict[str, Any] = {}
+        q_drop = self._drop_config(T0, turn, q_post, is_valid)
+        if q_drop is None:
+            info["reason"] = "no upright drop configuration"
+            return None, info
+        T_up = T0.copy()
+        T_up[2, 3] = max(T0[2, 3], self.drop_point[2]) + 0.05
+        q_up = panda.ik(T_up, q_post, self.T_world_base)
+        candidates = [("joint line", np.array([q_post, q_drop]))]
+        if q_up is not None:
+            candidates.append(("via above", np.array([q_post, q_up, q_drop])))
+        path = None
+        for method, p in candidates:
+            if path_valid(p, is_valid, self.resolution):
+                path, info["method"] = p, method
+                break
+        if path is None:
+            info["method"] = "planner"
+            problem = PlanningProblem(
+                start=q_post,
+                goals=[q_drop],
+                lower=panda.LOWER,
+                upper=panda.UPPER,
+                is_valid=is_valid,
+                time_limit=max(self.time_limit, 0.5),
+                resolution=self.resolution,
+            )
+            result = self.planner.plan(problem, rng)
+            if result.path is None:
+                info["reason"] = "planner found no upright path"
+                return None, info
+            path = shortcut(result.path, is_valid, self.resolution)
+        info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
+        return time_parameterize(path, self.speed_scale), info
+
+    def _drop_config(self, T0, turn, q_post, is_valid) -> np.ndarray | None:
+        T = np.eye(4)
+        T[:3, :3] = rot_z(turn) @ T0[:3, :3]
+        T[:3, 3] = self.drop_point
+        turned = np.asarray(q_post, dtype=float).copy()
+        turned[0] = np.clip(turned[0] + turn, panda.LOWER[0], panda.UPPER[0])
+        for seed in (turned, q_post, self.q_wait):
+            q = panda.ik(T, seed, self.T_world_base, max_iterations=100)
+            if q is not None and is_valid(q):
+                return q
+        return None
+
+    def plan_return(
+        self, q_from: np.ndarray, rng: np.random.Generator
+    ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
+        """A trajectory back to the waiting configuration."""
+        t0 = time.perf_counter()
+        q_from = np.asarray(q_from, dtype=float)
+        if path_valid(np.array([q_from, self.q_wait]), self.collision, self.resolution):
+            path = np.array([q_from, self.q_wait])
+        else:
+            problem = PlanningProblem(
+                start=q_from,
+                goals=[self.q_wait],
+                lower=panda.LOWER,
+                upper=panda.UPPER,
+                is_valid=self.collision,
+                time_limit=max(self.time_limit, 0.5),
+                resolution=self.resolution,
+            )
+            result = self.planner.plan(problem, rng)
+            if result.path is None:
+                return None, {"reason": "no return path"}
+            path = shortcut(result.path, self.collision, self.resolution)
+        return time_parameterize(path, self.speed_scale), {
+            "planning_ms": 1e3 * (time.perf_counter() - t0)
+        }
