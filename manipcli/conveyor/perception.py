@@ -31,6 +31,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -104,15 +105,35 @@ class Cluster:
 
 @dataclass(frozen=True, eq=False)  # arrays inside: identity equality
 class PerceptionResult:
-    """What ``Perception.process`` found in one frame."""
+    """What ``Perception.process`` found in one frame.
+
+    ``points`` (n, 3) float and ``colors`` (n, 3) uint8: the frame's valid points at twice
+    the processing stride, for logging; computed on first access (a frame that is not
+    logged does not pay for them).
+    """
 
     t: float
     detections: list[Detection]
     clusters: list[Cluster]
     surface: Surface | None
-    points: np.ndarray  # (n, 3) float, decimated valid points of the frame (for logging)
-    colors: np.ndarray  # (n, 3) uint8, their colours
-    timings_ms: dict[str, float] = field(default_factory=dict)
+    timings_ms: dict[str, float]
+    _depth: np.ndarray = field(repr=False)  # (h'', w'') float32
+    _rgb: np.ndarray = field(repr=False)  # (h'', w'', 3) uint8
+    _rays: np.ndarray = field(repr=False)  # (h'', w'', 3) float
+    _origin: np.ndarray = field(repr=False)  # (3,) float
+
+    @cached_property
+    def _valid(self) -> np.ndarray:
+        return np.isfinite(self._depth)
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        v = self._valid
+        return self._origin + self._depth[v][:, None].astype(float) * self._rays[v]
+
+    @cached_property
+    def colors(self) -> np.ndarray:
+        return self._rgb[self._valid]
 
 
 @dataclass(frozen=True)
@@ -605,21 +626,50 @@ class Perception:
         self._coefficients: tuple | None = None
 
     def _surface_coefficients(self, surface: Surface) -> tuple:
-        """Per-pixel (h', w') float32 factors and constants that turn depth into height,
-        along- and across-coordinates on ``surface`` (cached for the current one)."""
+        """The pixels that can see the box above ``surface`` (flat indices (r,) at the
+        stride), and their float32 factors and constants that turn depth into height,
+        along- and across-coordinates (linear along a ray); cached for the current surface.
+        """
         cached = self._coefficients
         if cached is not None and cached[0] is surface:
             return cached[1]
+        cfg = self.config
         d = surface.direction
         across = np.array([-d[1], d[0]])
         o = self.origin
+        rays = self.rays.reshape(-1, 3)
+        kh = rays @ surface.normal
+        ka = rays[:, :2] @ d
+        kc = rays[:, :2] @ across
+        h0 = float(o @ surface.normal - surface.offset)
+        a0 = float((o[:2] - surface.center) @ d)
+        c0 = float((o[:2] - surface.center) @ across)
+        half = surface.half_extents
+        if h0 > cfg.above_max:
+            # the camera is above the box: a ray's stretch inside the height band spans the
+            # depths [l_top, l_low]; its along/across ranges there must meet the footprint
+            with np.errstate(divide="ignore", invalid="ignore"):
+                l_top = np.clip((cfg.above_max - h0) / kh, self.camera.near, self.camera.far)
+                l_low = np.clip((cfg.above_min - h0) / kh, self.camera.near, self.camera.far)
+            a1, a2 = ka * l_top + a0, ka * l_low + a0
+            c1, c2 = kc * l_top + c0, kc * l_low + c0
+            roi = np.flatnonzero(
+                (kh < 0)
+                & (np.minimum(a1, a2) < half[0])
+                & (np.maximum(a1, a2) > -half[0])
+                & (np.minimum(c1, c2) < half[1])
+                & (np.maximum(c1, c2) > -half[1])
+            )
+        else:
+            roi = np.arange(len(rays))
         coeffs = (
-            (self.rays @ surface.normal).astype(np.float32),
-            (self.rays[..., :2] @ d).astype(np.float32),
-            (self.rays[..., :2] @ across).astype(np.float32),
-            np.float32(o @ surface.normal - surface.offset),
-            np.float32((o[:2] - surface.center) @ d),
-            np.float32((o[:2] - surface.center) @ across),
+            roi,
+            kh[roi].astype(np.float32),
+            ka[roi].astype(np.float32),
+            kc[roi].astype(np.float32),
+            np.float32(h0),
+            np.float32(a0),
+            np.float32(c0),
         )
         self._coefficients = (surface, coeffs)
         return coeffs
@@ -650,20 +700,19 @@ class Perception:
         surface = self.surface_  # read once: a swap during this frame would not mix estimates
         t1 = clock()
         timings["surface"] = (t1 - t0) * 1e3
-        log_depth = depth[::2, ::2]
-        log_valid = np.isfinite(log_depth)
-        log_points = self.origin + log_depth[log_valid][:, None] * self.log_rays[log_valid]
-        log_colors = rgb[::2, ::2][log_valid]
+        log = (depth[::2, ::2], rgb[::2, ::2], self.log_rays, self.origin)
         if surface is None:
             timings["total"] = (clock() - t0) * 1e3
-            return PerceptionResult(frame.t, [], [], None, log_points, log_colors, timings)
+            return PerceptionResult(frame.t, [], [], None, timings, *log)
 
         # segmentation: the box above the surface, from per-pixel coefficients of the
-        # depth (height, along, across are linear in it along a ray): no full cloud needed
-        kh, ka, kc, h0, a0, c0 = self._surface_coefficients(surface)
-        hmap = depth * kh + h0
-        amap = depth * ka + a0
-        cmap = depth * kc + c0
+        # depth (height, along, across are linear in it along a ray), only at the pixels
+        # whose rays can pass through that box: no full cloud needed
+        roi, kh, ka, kc, h0, a0, c0 = self._surface_coefficients(surface)
+        droi = depth.ravel()[roi]
+        hmap = droi * kh + h0
+        amap = droi * ka + a0
+        cmap = droi * kc + c0
         half = surface.half_extents
         keep = (  # NaN (no return) compares false everywhere
             (hmap > cfg.above_min)
@@ -671,12 +720,13 @@ class Perception:
             & (np.abs(cmap) < half[1] - cfg.edge_margin)
             & (np.abs(amap) < half[0])
         )
-        flat = np.flatnonzero(keep)
-        dk = depth.ravel()[flat]
+        sel = np.flatnonzero(keep)
+        flat = roi[sel]
+        dk = droi[sel]
         P = self.origin + dk[:, None].astype(float) * self.rays.reshape(-1, 3)[flat]
         C = rgb.reshape(-1, 3)[flat]
-        h = hmap.ravel()[flat].astype(float)
-        along = amap.ravel()[flat].astype(float)
+        h = hmap[sel].astype(float)
+        along = amap[sel].astype(float)
         t3 = clock()
         timings["segment"] = (t3 - t1) * 1e3
 
@@ -751,6 +801,4 @@ class Perception:
         timings["recognize"] = t_recognize * 1e3
         timings["localize"] = t_localize * 1e3
         timings["total"] = (clock() - t0) * 1e3
-        return PerceptionResult(
-            frame.t, detections, clusters, surface, log_points, log_colors, timings
-        )
+        return PerceptionResult(frame.t, detections, clusters, surface, timings, *log)
