@@ -8,7 +8,8 @@ The staged pipeline of the conveyor paper's section III, on the CPU:
    heights above the floor finds the most populated band ``surface_band`` thick; its
    largest connected component in the image is the surface; a plane fitted to it gives
    the normal and height, and the principal axis of the inliers' xy covariance its
-   direction (signed to agree with the belt direction), their spread its extents.
+   direction (snapped to the nearest side of their minimum-area rectangle, and signed to
+   agree with the belt direction), their spread its extents.
    Re-estimated every ``surface_period`` seconds of frame time; a new estimate is
    built completely, then swapped in with one assignment, and each frame reads the
    current one once at its start.
@@ -188,6 +189,25 @@ def circular_mean(angles: np.ndarray, period: float = TWO_PI) -> float:
 # Work surface
 
 
+def _min_area_rectangle_axis(xy: np.ndarray) -> np.ndarray | None:
+    """(2,) unit direction of one side of the minimum-area rectangle enclosing ``xy``
+    (n, 2) (rotating calipers over the convex hull's edges), None if degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except (QhullError, ValueError):
+        return None
+    edges = np.roll(hull, -1, axis=0) - hull
+    angles = np.arctan2(edges[:, 1], edges[:, 0])
+    c, s = np.cos(angles), np.sin(angles)
+    u = hull[None, :, 0] * c[:, None] + hull[None, :, 1] * s[:, None]  # (edges, vertices)
+    v = -hull[None, :, 0] * s[:, None] + hull[None, :, 1] * c[:, None]
+    area = (u.max(axis=1) - u.min(axis=1)) * (v.max(axis=1) - v.min(axis=1))
+    k = int(np.argmin(area))
+    return np.array([c[k], s[k]])
+
+
 def estimate_surface(
     points: np.ndarray,
     config: PerceptionConfig,
@@ -246,10 +266,19 @@ def estimate_surface(
     _, _, vt = np.linalg.svd(sub - centre, full_matrices=False)
     normal = vt[2] if vt[2][2] >= 0 else -vt[2]
     offset = float(normal @ centre)
-    # direction: eigenvector of the largest eigenvalue of the xy covariance
+    # direction: eigenvector of the largest eigenvalue of the xy covariance (the paper's),
+    # then turned onto the nearest side of the minimum-area rectangle around the inliers:
+    # the image border cuts the visible surface obliquely, which tilts the principal axis
+    # by several degrees, while the rectangle follows the surface's straight long edges
     xy = sub[:, :2]
     evals, evecs = np.linalg.eigh(np.cov((xy - xy.mean(axis=0)).T))
     direction = evecs[:, int(np.argmax(evals))]
+    rectangle = _min_area_rectangle_axis(P[:, :2])
+    if rectangle is not None:
+        side = (
+            rectangle if abs(rectangle @ direction) >= math.sqrt(0.5) else rectangle[::-1] * [-1, 1]
+        )
+        direction = side if side @ direction >= 0 else -side
     belt = np.asarray(belt_direction, dtype=float)
     if direction @ belt < 0:
         direction = -direction
