@@ -171,6 +171,21 @@ def test_surface_direction_from_the_principal_axis_and_the_floor_ignored():
     assert surface.half_extents == pytest.approx([1.0, 0.2], abs=0.02)
 
 
+def test_surface_direction_survives_an_oblique_cut():
+    # a belt seen through an image border that cuts it obliquely: the principal axis of
+    # what is visible tilts, the surface's straight long edges do not
+    rng = np.random.default_rng(2)
+    xy = np.column_stack([rng.uniform(0.0, 1.2, 20000), rng.uniform(-0.25, 0.25, 20000)])
+    xy = xy[xy[:, 0] + 1.5 * xy[:, 1] < 1.0]
+    cloud = np.column_stack([xy, np.full(len(xy), 0.4)]).reshape(1, -1, 3)
+    evals, evecs = np.linalg.eigh(np.cov(xy.T))
+    pca_tilt = math.degrees(math.acos(abs(evecs[0, np.argmax(evals)])))
+    assert pca_tilt > 3.0  # the paper's principal axis alone would be off
+    surface = estimate_surface(cloud, _config(), np.array([1.0, 0.0]), t=0.0)
+    assert math.degrees(math.acos(min(1.0, surface.direction[0]))) < 0.5
+    assert 2 * surface.half_extents[1] == pytest.approx(0.5, abs=0.01)
+
+
 def test_surface_is_reestimated_periodically_and_swapped_whole(models, camera, frame):
     cfg = _config(surface_period=10.0)
     perception = Perception(models, cfg, camera, np.array([1.0, 0.0]))
