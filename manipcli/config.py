@@ -226,7 +226,7 @@ class PerceptionConfig(Section):
         0.04, ge=0, description="Coarse recognition: slack on the horizontal extent (m)."
     )
     max_points: int = Field(
-        300, ge=10, description="Localization uses at most this many points of a cluster."
+        200, ge=10, description="Localization uses at most this many points of a cluster."
     )
     truncation: float = Field(
         0.02, gt=0, description="The distance-field cost is truncated at this distance (m)."
@@ -300,7 +300,7 @@ class ConveyorConfig(Section):
         "object's velocity (chase grasps)."
     )
     upright_tolerance_deg: float = Field(
-        10.0, gt=0, description="Largest tilt of the grasped object while placing (degrees)."
+        15.0, gt=0, description="Largest tilt of the grasped object while placing (degrees)."
     )
     close_lead: float = Field(
         0.15, ge=0, description="Start closing the fingers this long before the grasp pose (s)."

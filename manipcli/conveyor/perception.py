@@ -171,6 +171,13 @@ def hue_saturation(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return hue.astype(float), sat.astype(float)
 
 
+def _order_statistics(values: np.ndarray, fractions: tuple[float, ...]) -> np.ndarray:
+    """The elements at the given fractions (0..1) of the sorted (n,) ``values``, by a
+    partial sort (np.percentile costs ten times more on a cluster's few hundred points)."""
+    k = [min(len(values) - 1, int(f * (len(values) - 1) + 0.5)) for f in fractions]
+    return np.partition(values, k)[k]
+
+
 def circular_distance(a, b, period: float = TWO_PI):
     """|a - b| on a circle of circumference ``period`` (arrays broadcast)."""
     d = np.mod(np.asarray(a) - np.asarray(b), period)
@@ -339,8 +346,8 @@ def powell_dogleg(
     scale: np.ndarray,
     max_evaluations: int = 40,
     radius: float = 2.0,
-    xtol: float = 1e-2,
-    ftol: float = 1e-4,
+    xtol: float = 0.05,
+    ftol: float = 1e-3,
     gtol: float = 1e-10,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Minimise ½‖r(x)‖² by Powell's dogleg trust-region method.
@@ -775,13 +782,14 @@ class Perception:
             ta = clock()
             idx = order[bounds[k] : bounds[k + 1]]
             Pk, hk = P[idx], h[idx]
-            height = float(np.percentile(hk, 99))
+            height = float(_order_statistics(hk, (0.99,))[0])
             xy = Pk[:, :2]
             centred = xy - xy.mean(axis=0)
             cov = centred.T @ centred / len(xy)
             evals, evecs = np.linalg.eigh(cov)
             proj = centred @ evecs[:, -1]
-            extent = float(np.percentile(proj, 99) - np.percentile(proj, 1))
+            lo, hi = _order_statistics(proj, (0.01, 0.99))
+            extent = float(hi - lo)
             hue_k, sat_k = hue_saturation(C[idx])
             saturated = sat_k >= cfg.min_saturation
             hue = circular_mean(hue_k[saturated]) % TWO_PI if saturated.any() else math.nan
