@@ -231,6 +231,11 @@ class PerceptionConfig(Section):
     truncation: float = Field(
         0.02, gt=0, description="The distance-field cost is truncated at this distance (m)."
     )
+    free_space: float = Field(
+        0.004,
+        ge=0,
+        description="Localization: points this far back towards the camera must be outside (m).",
+    )
     yaw_starts: int = Field(
         12, ge=1, description="Initial yaws tried per symmetry period (batch, best refined)."
     )
@@ -293,7 +298,7 @@ class ConveyorConfig(Section):
         0.2, gt=0, description="Time limit of one planner call (s)."
     )
     speed_scale: float = Field(
-        0.8, gt=0, le=1, description="Fraction of the Panda's velocity/acceleration/jerk limits."
+        1.0, gt=0, le=1, description="Fraction of the Panda's velocity/acceleration/jerk limits."
     )
     chase_angle_deg: float = Field(
         60.0, ge=0, le=180, description="Reject grasps approaching within this angle of the "

@@ -6,7 +6,8 @@ grasp of the object's database (``manipcli.grasps.database``; copies turned by t
 object's rotational symmetry, since the estimated yaw of a symmetric object is only
 known modulo its period) is put at x_pred; ``feasible_grasps`` keeps the tuples that
 are not *chase* grasps (approach within ``chase_angle`` of the object's velocity) and
-whose pregrasp and grasp both have a collision-free IK solution for the arm, with the
+that do not put a finger in the moving object's path (closing axis along the
+velocity), and whose pregrasp and grasp both have a collision-free IK solution for the arm, with the
 postgrasp chosen as the highest kinematically feasible lift (the paper's rule).
 The whole set goes to the planner as a goal set.
 """
@@ -67,21 +68,29 @@ def predict_arrival(
     t: float,
     centre: np.ndarray,
     min_speed: float = 0.02,
+    direction: np.ndarray | None = None,
 ) -> Arrival:
     """Arrival of an object at (x, y, yaw) moving at (vx, vy) at time t, at ``centre`` (2+,).
 
     Constant velocity: t_pred is when the object's position, projected on its direction
     of motion, passes the centre; slower than ``min_speed`` counts as static
     (t_pred None, the pose as it is). A negative lead (already past) gives t_pred < t.
+    ``direction`` (2,): the belt's direction; when given, only the velocity along it is
+    used (objects on a belt do not drift sideways; a young track's lateral velocity is
+    mostly noise, and over a 3 s horizon 1 cm/s of it is 3 cm of error).
     """
     v = np.array([vx, vy], dtype=float)
+    if direction is not None:
+        d = np.asarray(direction, dtype=float)[:2]
+        d = d / np.linalg.norm(d)
+        v = float(v @ d) * d
     speed = float(np.linalg.norm(v))
     if speed < min_speed:
         return Arrival(None, float(x), float(y), float(yaw), v)
     u = v / speed
     s = float(np.dot(np.asarray(centre[:2], dtype=float) - (x, y), u))
     dt = s / speed
-    return Arrival(t + dt, float(x + vx * dt), float(y + vy * dt), float(yaw), v)
+    return Arrival(t + dt, float(x + v[0] * dt), float(y + v[1] * dt), float(yaw), v)
 
 
 def symmetry_turns(symmetry_order: int, copies_for_cinf: int = 8) -> list[float]:
@@ -103,6 +112,32 @@ def is_chase(
     if n < 1e-6:  # a vertical approach does not chase
         return False
     return float(np.dot(d / n, v / speed)) > math.cos(angle)
+
+
+def blocks_path(T_grasp: np.ndarray, velocity: np.ndarray, limit: float = 0.7) -> bool:
+    """Whether the fingers' closing axis (hand y) runs along the object's velocity.
+
+    Then one finger stands in the moving object's path as the hand arrives: the object
+    runs into it before it is between the fingers. ``limit``: |cos| above which the
+    tuple is rejected.
+    """
+    v = np.asarray(velocity, dtype=float)[:2]
+    speed = float(np.linalg.norm(v))
+    if speed < 1e-6:
+        return False
+    y = T_grasp[:3, 1]
+    return abs(float(y[:2] @ (v / speed))) > limit
+
+
+def head_on(T_pregrasp: np.ndarray, T_grasp: np.ndarray, velocity: np.ndarray) -> float:
+    """Cosine between the approach and the object's oncoming motion (1: head on; 0 static)."""
+    v = np.asarray(velocity, dtype=float)[:2]
+    speed = float(np.linalg.norm(v))
+    d = T_grasp[:3, 3] - T_pregrasp[:3, 3]
+    n = float(np.linalg.norm(d))
+    if speed < 1e-6 or n < 1e-9:
+        return 0.0
+    return float(-(d[:2] / n) @ (v / speed))
 
 
 def candidate_poses(
@@ -138,13 +173,16 @@ def feasible_grasps(
     pregrasp (so the grasp motion is short), the lifts from the grasp, highest first.
     Returns the tuples and counts of rejections by reason.
     """
-    counts = {"candidates": len(candidates), "chase": 0, "ik": 0, "feasible": 0}
+    counts = {"candidates": len(candidates), "chase": 0, "blocked": 0, "ik": 0, "feasible": 0}
     out: list[GraspTuple] = []
     for g, turn, T_pre, T_grasp in candidates:
         if len(out) >= max_tuples:
             break
         if is_chase(T_pre, T_grasp, velocity, chase_angle):
             counts["chase"] += 1
+            continue
+        if blocks_path(T_grasp, velocity):
+            counts["blocked"] += 1
             continue
         if T_pre[2, 2] > 0.5:  # approaching from below the hand's horizon: not on a belt
             counts["ik"] += 1

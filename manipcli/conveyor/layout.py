@@ -46,7 +46,7 @@ class ArmSite:
     T_world_base: np.ndarray  # (4, 4)
     workspace_centre: np.ndarray  # (3,) on the belt surface
     bin: Box
-    drop_point: np.ndarray  # (3,) hand position above the bin where it opens
+    drop_point: np.ndarray  # (3,) above the bin's centre, ``drop_height`` over the rim
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,11 @@ class ConveyorLayout:
     belt_width: float = 0.5
     belt_height: float = 0.40
     belt_thickness: float = 0.08
-    arm_x: tuple[float, float] = (0.32, -0.32)
+    arm_x: tuple[float, float] = (0.2, -0.6)
     arm_y: float = 0.52
-    bin_size: tuple[float, float, float] = (0.34, 0.34, 0.22)
-    bin_offset: tuple[float, float] = (0.44, 0.20)  # from the base: outwards along x, along +y
-    drop_height: float = 0.30  # above the bin's rim
+    bin_size: tuple[float, float, float] = (0.5, 0.5, 0.3)
+    bin_offset: tuple[float, float] = (0.46, 0.24)  # from the base: outwards along x, along +y
+    drop_height: float = 0.06  # the object's bottom above the bin's rim when released
     belt_direction: tuple[float, float] = (-1.0, 0.0)
     arms: list[ArmSite] = field(init=False)
 
@@ -110,7 +110,16 @@ class ConveyorLayout:
     def arm_obstacles(self, arm: ArmSite) -> list[Box]:
         """The boxes one arm can reach: the belt, its pedestal, its bin (as one solid box,
         a conservative stand-in for walls and floor: the hand never goes inside)."""
-        return [self.belt_box(), self.pedestal(arm), arm.bin]
+        others = [self.arm_column(a) for a in self.arms if a is not arm]
+        return [self.belt_box(), self.pedestal(arm), arm.bin, *others]
+
+    def arm_column(self, arm: ArmSite) -> Box:
+        """The space an arm fills in its waiting configuration: the other arm avoids it."""
+        p = arm.T_world_base[:3, 3]
+        top = p[2] + 0.95
+        return Box(
+            f"column-{arm.name}", (p[0], p[1] - 0.02, 0.5 * (p[2] + top)), (0.24, 0.42, top - p[2])
+        )
 
     def obstacles(self) -> list[Box]:
         """Every fixed box an arm must not touch: belt, pedestals, bins' walls and floor."""
@@ -123,9 +132,10 @@ class ConveyorLayout:
     def camera_pose(self, mode: str) -> np.ndarray:
         """(4, 4) camera pose: above the arms looking down the belt (dynamic) or at the
         workspace in front of the arms (static), as the PR2's head did."""
+        mid = 0.5 * (self.arm_x[0] + self.arm_x[1])
         if mode == "static":
-            return look_at((0.0, 0.75, 1.45), (0.0, 0.0, self.belt_height))
-        return look_at((-0.25, 0.45, 1.35), (0.55, 0.0, self.belt_height))
+            return look_at((mid, 0.75, 1.45), (mid, 0.0, self.belt_height))
+        return look_at((mid, 0.45, 1.35), (mid + 0.75, 0.0, self.belt_height))
 
 
 def bin_walls(box: Box, wall: float = 0.01) -> list[Box]:

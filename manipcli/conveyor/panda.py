@@ -62,7 +62,7 @@ T_LINK7_HAND = T_LINK7_PANDAHAND @ T_PANDAHAND_HAND
 READY = np.array([0.0, -0.5, 0.0, -2.2, 0.0, 1.7, np.pi / 4])
 #: the conveyor's waiting configuration: hand pulled back, pointing down, close to the belt
 #: but outside the belt's footprint (so out of the perception's way), as in the paper
-WAIT = np.array([0.0, -1.1, 0.0, -2.7, 0.0, 1.65, np.pi / 4])
+WAIT = np.array([0.0, -1.5, 0.0, -2.9, 0.0, 1.6, np.pi / 4])
 
 
 def link_frames(q: np.ndarray, T_world_base: np.ndarray | None = None) -> np.ndarray:

@@ -31,6 +31,7 @@ from manipcli.conveyor.grasping import (
     GraspTuple,
     candidate_poses,
     feasible_grasps,
+    head_on,
     symmetry_turns,
 )
 from manipcli.conveyor.planning import DEFAULT_RESOLUTION, path_valid, shortcut
@@ -134,7 +135,7 @@ class ArmPlanner:
         drop_point: np.ndarray | None = None,
         margin: float = 0.01,
         time_limit: float = 0.2,
-        speed_scale: float = 0.8,
+        speed_scale: float = 1.0,
         chase_angle: float = np.deg2rad(60.0),
         upright_tolerance: float = np.deg2rad(15.0),
         max_tuples: int = 8,
@@ -168,13 +169,16 @@ class ArmPlanner:
     ) -> tuple[list[GraspTuple], dict[str, int]]:
         """X_pg for a predicted arrival (object frame on the surface at height ``z``)."""
         cands = candidate_poses(grasps, arrival.T_world_obj(z), symmetry_turns(symmetry_order))
-        # most natural first: approaching away from the base, from above the grasp
+        # most promising first: a moving object is best met head on (it runs into the
+        # open hand); a static one approached reaching away from the base, from above
         out = np.array([arrival.x, arrival.y]) - self.T_world_base[:2, 3]
         out /= max(float(np.linalg.norm(out)), 1e-9)
 
         def natural(c) -> float:
             a = c[3][:3, 3] - c[2][:3, 3]
             a /= max(float(np.linalg.norm(a)), 1e-9)
+            if arrival.t_pred is not None:
+                return -head_on(c[2], c[3], arrival.velocity) + 0.3 * float(a[2])
             return -(float(a[:2] @ out) - 0.5 * float(a[2]))
 
         cands.sort(key=natural)
@@ -259,8 +263,12 @@ class ArmPlanner:
         q_post: np.ndarray,
         rng: np.random.Generator,
         attached: np.ndarray | None = None,
+        hang: float = 0.0,
     ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
         """An upright trajectory from the postgrasp to above this arm's bin, or None.
+
+        ``hang``: how far the object's bottom is below the hand (m); the hand stops that
+        much above ``drop_point`` so the object clears the rim.
 
         The drop pose is the postgrasp orientation turned about the vertical by the
         base's angle from grasp to bin. Tried in order: the straight joint-space move
@@ -271,18 +279,40 @@ class ArmPlanner:
         t0 = time.perf_counter()
         q_post = np.asarray(q_post, dtype=float)
         T0 = panda.fk(q_post, self.T_world_base)
+        drop = np.asarray(self.drop_point, dtype=float) + [0.0, 0.0, max(hang, 0.0)]
         is_valid = self.upright_valid(T0[:3, :3], attached)
         base = self.T_world_base[:3, 3]
         a0 = np.arctan2(T0[1, 3] - base[1], T0[0, 3] - base[0])
-        a1 = np.arctan2(self.drop_point[1] - base[1], self.drop_point[0] - base[0])
+        a1 = np.arctan2(drop[1] - base[1], drop[0] - base[0])
         turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
-        info: dict[str, Any] = {}
-        q_drop = self._drop_config(T0, turn, q_post, is_valid)
+        info: dict[str, Any] = {"start_valid": bool(is_valid(q_post))}
+        # simplest first: turn the base joint only (the hand turns about the vertical,
+        # upright exactly), the long way round if the short one leaves the joint range
+        for t in sorted((turn, turn - 2 * np.pi, turn + 2 * np.pi), key=abs):
+            q_turn = q_post.copy()
+            q_turn[0] += t
+            if not panda.LOWER[0] <= q_turn[0] <= panda.UPPER[0]:
+                continue
+            p = np.array([q_post, q_turn])
+            if path_valid(p, is_valid, self.resolution):
+                info["method"] = "base turn"
+                # then down to the drop height, so the object is not thrown in
+                T_down = panda.fk(q_turn, self.T_world_base)
+                T_down[2, 3] = min(T_down[2, 3], drop[2])
+                q_down = panda.ik(T_down, q_turn, self.T_world_base)
+                if q_down is not None and path_valid(
+                    np.array([q_turn, q_down]), is_valid, self.resolution
+                ):
+                    p = np.array([q_post, q_turn, q_down])
+                    info["method"] = "base turn, down"
+                info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
+                return time_parameterize(p, self.speed_scale), info
+        q_drop = self._drop_config(T0, turn, q_post, is_valid, drop)
         if q_drop is None:
             info["reason"] = "no upright drop configuration"
             return None, info
         T_up = T0.copy()
-        T_up[2, 3] = max(T0[2, 3], self.drop_point[2]) + 0.05
+        T_up[2, 3] = max(T0[2, 3], drop[2]) + 0.05
         q_up = panda.ik(T_up, q_post, self.T_world_base)
         candidates = [("joint line", np.array([q_post, q_drop]))]
         if q_up is not None:
@@ -292,6 +322,16 @@ class ArmPlanner:
             if path_valid(p, is_valid, self.resolution):
                 path, info["method"] = p, method
                 break
+        if path is None:
+            for extra in (0.0, 0.5, -0.5, 1.0, -1.0):
+                T_b = np.eye(4)
+                T_b[:3, :3] = rot_z(turn + extra) @ T0[:3, :3]
+                T_b[:3, 3] = drop
+                p = self._task_space_line(q_post, T_b, is_valid)
+                if p is not None:
+                    path = shortcut(p, is_valid, self.resolution)
+                    info["method"] = "task-space line"
+                    break
         if path is None:
             info["method"] = "planner"
             problem = PlanningProblem(
@@ -311,17 +351,62 @@ class ArmPlanner:
         info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
         return time_parameterize(path, self.speed_scale), info
 
-    def _drop_config(self, T0, turn, q_post, is_valid) -> np.ndarray | None:
-        T = np.eye(4)
-        T[:3, :3] = rot_z(turn) @ T0[:3, :3]
-        T[:3, 3] = self.drop_point
-        turned = np.asarray(q_post, dtype=float).copy()
-        turned[0] = np.clip(turned[0] + turn, panda.LOWER[0], panda.UPPER[0])
-        for seed in (turned, q_post, self.q_wait):
-            q = panda.ik(T, seed, self.T_world_base, max_iterations=100)
-            if q is not None and is_valid(q):
-                return q
+    def _task_space_line(
+        self, q_from: np.ndarray, Tb: np.ndarray, is_valid, steps: int = 16
+    ) -> np.ndarray | None:
+        """Joints along the hand's straight line from ``q_from`` to pose ``Tb``, turning
+        about the vertical only (upright by construction), each step by IK from the last."""
+        Ta = panda.fk(q_from, self.T_world_base)
+        Rd = Tb[:3, :3] @ Ta[:3, :3].T
+        yaw = float(np.arctan2(Rd[1, 0], Rd[0, 0]))
+        path = [np.asarray(q_from, dtype=float)]
+        for k in range(1, steps + 1):
+            u = k / steps
+            T = np.eye(4)
+            T[:3, :3] = rot_z(yaw * u) @ Ta[:3, :3]
+            T[:3, 3] = Ta[:3, 3] + (Tb[:3, 3] - Ta[:3, 3]) * u
+            # lift a little in the middle: clear the rim of the bin
+            T[2, 3] += 0.08 * np.sin(np.pi * u)
+            q = panda.ik(T, path[-1], self.T_world_base, max_iterations=80)
+            if q is None or np.max(np.abs(q - path[-1])) > 0.5:
+                return None
+            path.append(q)
+        p = np.array(path)
+        return p if path_valid(p, is_valid, self.resolution) else None
+
+    def _drop_config(self, T0, turn, q_post, is_valid, drop) -> np.ndarray | None:
+        """Joints with the hand above the bin, upright; the hand's yaw is free (the
+        constraint keeps the object's vertical), tried nearest the base's turn first."""
+        for extra in (0.0, 0.5, -0.5, 1.0, -1.0, 1.6, -1.6, np.pi):
+            T = np.eye(4)
+            T[:3, :3] = rot_z(turn + extra) @ T0[:3, :3]
+            T[:3, 3] = drop
+            turned = np.asarray(q_post, dtype=float).copy()
+            turned[0] = np.clip(turned[0] + turn, panda.LOWER[0], panda.UPPER[0])
+            for seed in (turned, q_post, self.q_wait):
+                q = panda.ik(T, seed, self.T_world_base, max_iterations=100)
+                if q is not None and is_valid(q):
+                    return q
         return None
+
+    def retreat(self, q: np.ndarray, distance: float, up: float = 0.0) -> TimedTrajectory | None:
+        """The hand backwards along its approach axis by ``distance``, then ``up``; or None."""
+        q = np.asarray(q, dtype=float)
+        T = panda.fk(q, self.T_world_base)
+        T[:3, 3] -= distance * T[:3, 2]
+        path = [q]
+        q_back = panda.ik(T, q, self.T_world_base)
+        if q_back is not None:
+            path.append(q_back)
+        if up > 0:
+            T[2, 3] += up
+            q_up = panda.ik(T, path[-1], self.T_world_base)
+            if q_up is not None:
+                path.append(q_up)
+        p = np.array(path)
+        if len(p) < 2 or not path_valid(p, self.collision, self.resolution):
+            return None
+        return time_parameterize(p, self.speed_scale)
 
     def plan_return(
         self, q_from: np.ndarray, rng: np.random.Generator

@@ -4,8 +4,11 @@ Built from ``manipcli.conveyor.layout.ConveyorLayout`` so the planner's collisio
 and the simulated world agree.
 
 Belt. A static box; its surface carries objects: every physics step, an object
-touching the belt gets the belt's horizontal velocity (a belt that does not let objects
-slip, as a rubber belt under light objects), its vertical velocity left to physics.
+touching the belt (and not pinched by both fingers of a hand) gets the belt's
+horizontal velocity (a belt that does not let objects slip, as a rubber belt under
+light objects), its vertical velocity left to physics. A moving belt's box has no
+friction: friction against the static box would brake the objects' bottoms and tip
+tall ones over.
 
 Arms. ``pybullet_data/franka_panda/panda.urdf`` (seven joints, the Franka hand with two
 fingers), fixed base. The joints follow trajectory samples through position motors
@@ -28,9 +31,30 @@ FINGER_OPEN = 0.04
 
 
 def panda_urdf() -> str:
+    """pybullet_data's Panda with its collision meshes as visuals, written once per machine.
+
+    The camera renders with TinyRenderer on the CPU; the visual meshes (about 1 MB of
+    triangles per link) make a 640×480 frame several times slower than the collision
+    meshes, and the depth image sees the same shapes either way.
+    """
+    import hashlib
+    import os
+    import tempfile
+    from pathlib import Path
+
     import pybullet_data
 
-    return f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf"
+    root = Path(pybullet_data.getDataPath()) / "franka_panda"
+    text = (root / "panda.urdf").read_text()
+    text = text.replace("package://meshes/visual/", "package://meshes/collision/")
+    text = text.replace("package://meshes/", f"{root}/meshes/")
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    out = Path(tempfile.gettempdir()) / f"manip-panda-{digest}.urdf"
+    if not out.exists():
+        tmp = out.with_name(f".tmp-{os.getpid()}-{out.name}")
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    return str(out)
 
 
 @dataclass
@@ -105,7 +129,11 @@ class ConveyorScene:
         for _ in range(int(n)):
             if moving:
                 for body in self.objects:
-                    if c.getContactPoints(bodyA=body, bodyB=self.belt):
+                    # the belt carries what lies on it, unless a hand holds it (both
+                    # fingers on it): a belt's friction would not tear it out of a grip
+                    if c.getContactPoints(bodyA=body, bodyB=self.belt) and not any(
+                        self._pinched(body, arm) for arm in self.arms
+                    ):
                         v, w = c.getBaseVelocity(body)
                         c.resetBaseVelocity(
                             body,
@@ -113,6 +141,10 @@ class ConveyorScene:
                             w,
                         )
             self.world.step(1)
+
+    def _pinched(self, body: int, arm: SimArm) -> bool:
+        links = {p[4] for p in self.world.client.getContactPoints(bodyA=arm.body, bodyB=body)}
+        return all(f in links for f in arm.fingers)
 
     def spawn(self, model, x: float, y: float, yaw: float) -> int:
         """Put object ``model`` upright on the belt at (x, y, yaw); body id."""
@@ -156,6 +188,10 @@ def build_scene(world: World, layout: ConveyorLayout, belt_speed: float) -> Conv
         world.reset_joints(body, fingers, [FINGER_OPEN, FINGER_OPEN])
         arm.set_fingers(world, FINGER_OPEN)
         arms.append(arm)
+    if belt_speed > 0:
+        # the belt's motion is imposed on what lies on it (``ConveyorScene.step``); friction
+        # against the static box would only brake the objects' bottoms and tip them over
+        world.set_friction(belt, 0.0)
     direction = layout.direction
     return ConveyorScene(world, layout, belt, arms, bins, direction * float(belt_speed))
 

@@ -93,6 +93,8 @@ class OmplPlanner(Planner):
 
     def __init__(self, config: BaseModel | None = None) -> None:
         super().__init__(config)
+        import ompl.geometric  # noqa: F401 - load the library now, not in the first timed plan
+
         if self.config.algorithm not in ALGORITHMS:
             from manipcli.errors import unknown
 
