@@ -25,6 +25,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.precompute_wrt",
         "Generate an object's WRTs and precompute their observation tables.",
     ),
+    "simulate-conveyor": (
+        "manipcli.cli.simulate_conveyor",
+        "Pick objects off a static table or a moving belt with two arms (conveyor paper).",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",
