@@ -40,7 +40,8 @@ def _detection(rng, name, x, y, yaw, period, t, sigma=0.003, yaw_sigma=0.02) -> 
 
 def _run(objects, frames, rng, drop=lambda k, name: False, config=None):
     """Feed a tracker the detections of ``objects`` [(name, x0, y0, yaw, period, t_enter)]
-    moving at SPEED along x; returns the tracker and the live tracks after every frame."""
+    moving at SPEED along x; returns the tracker and the live tracks after every frame
+    (the same, updated, Track objects: compare ids and counts, not states, across frames)."""
     tracker = Tracker(config or PerceptionConfig(), BELT)
     history = []
     for k in range(frames):
@@ -98,6 +99,9 @@ def test_belt_velocity_estimate_within_one_percent():
     ]
     tracker, history = _run(objects, 30, rng)
     assert tracker.belt_speed == pytest.approx(SPEED, rel=0.01)
+    # the filter's own uncertainty shrinks with the observations
+    early = _run(objects, 3, np.random.default_rng(0))[1][-1][0]
+    assert history[-1][0].velocity_sigma < 0.5 * early.velocity_sigma
     for track in history[-1]:
         assert track.vx == pytest.approx(SPEED, rel=0.05)
         assert abs(track.vy) < 0.02

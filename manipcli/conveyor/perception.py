@@ -417,6 +417,17 @@ def powell_dogleg(
     return x, r, nfev
 
 
+#: unit probes around a local minimum: ±x, ±y, the four diagonals, ±yaw (scaled units)
+_HOPS = np.array(
+    [
+        [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0],
+        [0.7, 0.7, 0], [0.7, -0.7, 0], [-0.7, 0.7, 0], [-0.7, -0.7, 0],
+        [0, 0, 1], [0, 0, -1],
+    ],
+    dtype=float,
+)  # fmt: skip
+
+
 class DistanceFieldLocalizer:
     """Planar pose of one object type from surface points, by its truncated distance field.
 
@@ -436,7 +447,9 @@ class DistanceFieldLocalizer:
         yaw_starts: int = 12,
         method: str = "dogleg",
         max_evaluations: int = 40,
+        hop: float = 0.0,
     ) -> None:
+        self.hop = float(hop)  # m; 0: no probing
         self.symmetry_order = int(symmetry_order)
         self.period = 0.0 if self.symmetry_order == 0 else TWO_PI / self.symmetry_order
         self.truncation = float(truncation)
@@ -536,7 +549,7 @@ class DistanceFieldLocalizer:
             return value, np.column_stack([jx, jy, jyaw])
 
         def residuals(q: np.ndarray) -> np.ndarray:
-            return self.lookup(self._to_object(xy, h, q[0], q[1], q[2] if sym else 0.0))
+            return fun_jac(q)[0]
 
         def jacobian(q: np.ndarray) -> np.ndarray:
             return fun_jac(q)[1]
@@ -544,9 +557,10 @@ class DistanceFieldLocalizer:
         q0 = start if sym else start[:2]
         # scale: 1 cm in x, y weighs like ~0.1 rad in yaw
         scale = np.array([0.01, 0.01, 0.1]) if sym else np.array([0.01, 0.01])
-        if self.method == "dogleg":
-            q, r, nfev = powell_dogleg(fun_jac, q0, scale, self.max_evaluations)
-        else:
+
+        def refine(q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+            if self.method == "dogleg":
+                return powell_dogleg(fun_jac, q0, scale, self.max_evaluations)
             sol = least_squares(
                 residuals,
                 q0,
@@ -557,7 +571,21 @@ class DistanceFieldLocalizer:
                 xtol=1e-4,
                 ftol=1e-6,
             )
-            q, r, nfev = sol.x, sol.fun, int(sol.nfev)
+            return sol.x, sol.fun, int(sol.nfev)
+
+        q, r, nfev = refine(q0)
+        if self.hop > 0:
+            # thin walls and rims make local minima a wall's thickness apart: probe the
+            # neighbourhood once (one batch) and refine again from a better neighbour
+            hops = q + self.hop * _HOPS[:, : len(q)] * scale / 0.01
+            poses = hops if sym else np.column_stack([hops, np.zeros(len(hops))])
+            costs = self.batch_cost(xy, h, poses)
+            k = int(np.argmin(costs))
+            if costs[k] < 0.98 * float(r @ r):
+                q2, r2, n2 = refine(hops[k])
+                nfev += n2
+                if float(r2 @ r2) < float(r @ r):
+                    q, r = q2, r2
         yaw = 0.0
         if sym:
             yaw = float((q[2] + self.period / 2) % self.period - self.period / 2)
@@ -653,6 +681,7 @@ class Perception:
                 yaw_starts=config.yaw_starts,
                 method=config.method,
                 max_evaluations=config.max_evaluations,
+                hop=config.hop,
             )
             for name, m in self.models.items()
         }

@@ -109,6 +109,16 @@ class Track:
         return self.n_obs >= self.report_after
 
     @property
+    def velocity_sigma(self) -> float:
+        """Standard deviation of the velocity estimate along its worst axis (m/s)."""
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.P[2:, 2:])[-1], 0.0)))
+
+    @property
+    def position_sigma(self) -> float:
+        """Standard deviation of the position estimate along its worst axis (m)."""
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.P[:2, :2])[-1], 0.0)))
+
+    @property
     def state(self) -> np.ndarray:
         """(4,) float: x, y, vx, vy."""
         return np.array([self.x, self.y, self.vx, self.vy])
