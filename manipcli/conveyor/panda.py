@@ -177,6 +177,61 @@ def ik(
     return None
 
 
+def ik_batch(
+    T_targets: np.ndarray,
+    Q0: np.ndarray,
+    T_world_base: np.ndarray | None = None,
+    *,
+    frozen: int | None = None,
+    iterations: int = 6,
+    tol_position: float = 1e-3,
+    tol_rotation: float = 1e-2,
+    damping: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``ik`` for N targets (N, 4, 4) from N seeds (N, 7) at once, for small moves.
+
+    A few vectorised damped least-squares steps (the lattice search's successors lie a
+    step away from their parent, so a few suffice), limits clamped at every step.
+    Returns the joints (N, 7) and a bool mask (N,) of those within tolerance.
+    """
+    Q = np.clip(np.asarray(Q0, dtype=float).copy(), LOWER, UPPER)
+    T_targets = np.asarray(T_targets, dtype=float)
+    n = len(Q)
+    free = np.ones(N_JOINTS, dtype=bool)
+    if frozen is not None:
+        free[frozen] = False
+    lam2 = damping**2
+    ok = np.zeros(n, dtype=bool)
+    for _ in range(iterations + 1):
+        F = link_frames_batch(Q, T_world_base)
+        H = F[:, 7]
+        e = np.empty((n, 6))
+        e[:, :3] = T_targets[:, :3, 3] - H[:, :3, 3]
+        R = T_targets[:, :3, :3] @ np.transpose(H[:, :3, :3], (0, 2, 1))
+        # small-angle rotation error (the moves are small): vee of the skew part
+        e[:, 3] = 0.5 * (R[:, 2, 1] - R[:, 1, 2])
+        e[:, 4] = 0.5 * (R[:, 0, 2] - R[:, 2, 0])
+        e[:, 5] = 0.5 * (R[:, 1, 0] - R[:, 0, 1])
+        ok = (
+            (np.linalg.norm(e[:, :3], axis=1) < tol_position)
+            & (np.linalg.norm(e[:, 3:], axis=1) < tol_rotation)
+            & (np.einsum("nii->n", R) > 1.0)
+        )  # and not a half turn away
+        if ok.all():
+            break
+        p = H[:, :3, 3]
+        z = F[:, :7, :3, 2]
+        o = F[:, :7, :3, 3]
+        J = np.empty((n, 6, N_JOINTS))
+        J[:, :3] = np.transpose(np.cross(z, p[:, None] - o), (0, 2, 1))
+        J[:, 3:] = np.transpose(z, (0, 2, 1))
+        Jf = J[:, :, free]
+        A = Jf @ np.transpose(Jf, (0, 2, 1)) + lam2 * np.eye(6)
+        dq = np.einsum("nji,nj->ni", Jf, np.linalg.solve(A, e[..., None])[..., 0])
+        Q[:, free] = np.clip(Q[:, free] + dq, LOWER[free], UPPER[free])
+    return Q, ok
+
+
 def ik_restarts(
     T_world_target: np.ndarray,
     q0: np.ndarray,

@@ -71,6 +71,18 @@ class ArmKinematics:
             return None
         return q
 
+    def ik_batch(
+        self, T: np.ndarray, q_seed: np.ndarray, thetas: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``ik`` of N nearby targets (N, 4, 4) from one seed, θ frozen at ``thetas`` (N,):
+        joints (N, 7) and a mask of the solved ones within the joint limits."""
+        j = self.redundant_joint
+        Q0 = np.tile(np.asarray(q_seed, dtype=float), (len(T), 1))
+        Q0[:, j] = thetas
+        inside = (thetas >= panda.LOWER[j]) & (thetas <= panda.UPPER[j])
+        Q, ok = panda.ik_batch(T, Q0, self.T_world_base, frozen=j)
+        return Q, ok & inside
+
 
 @dataclass
 class ArmProblem(PlanningProblem):

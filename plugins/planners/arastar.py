@@ -17,7 +17,8 @@ arm planner, an adaptive "snap" primitive tries the straight joint-space segment
 goal once the heuristic is below ``snap_distance`` (the goal set's configurations are
 exact IK solutions, not lattice points).
 
-Anytime. ARA* starts with inflation ``epsilon`` and, while time is left, lowers it by
+Anytime. ARA* starts with inflation ``epsilon`` and, while time is left (the time
+limit, and at most ``deliberation`` after the first solution), lowers it by
 ``epsilon_step`` towards 1, reusing the search (INCONS list) as in Likhachev et al.
 Deterministic: no random draws.
 """
@@ -51,6 +52,9 @@ class AraStarConfig(BaseModel):
         0.3, ge=0, description="Heuristic below which a straight move to a goal is tried."
     )
     max_expansions: int = Field(20000, ge=1, description="Expansion budget per call.")
+    deliberation: float = Field(
+        0.05, ge=0, description="Time spent improving after the first solution (s), at most."
+    )
 
 
 def _exp_so3(w: np.ndarray) -> np.ndarray:
@@ -147,6 +151,45 @@ class _Lattice:
         T[:3, 3] = self.p0 + c[:3]
         return self.kin.ik(T, q_parent, self.theta0 + c[6])
 
+    def children(self, key: tuple[int, ...], q_parent: np.ndarray) -> list:
+        """[(child key, joints or None)] for the primitives from ``key``: IK of all
+        children in one vectorised call, their motions checked in one more."""
+        keys = [tuple(int(a + b) for a, b in zip(key, prim, strict=True)) for prim in self.prims]
+        if self.kin is None or not hasattr(self.kin, "ik_batch"):
+            out = []
+            for k in keys:
+                q = self.config_of(k, q_parent)
+                out.append((k, q if q is not None and self.motion_valid(q_parent, q) else None))
+            return out
+        targets = np.empty((len(keys), 4, 4))
+        thetas = np.empty(len(keys))
+        for i, k in enumerate(keys):
+            c = self.coords(k)
+            targets[i] = np.eye(4)
+            targets[i, :3, :3] = _exp_so3(c[3:6]) @ self.R0
+            targets[i, :3, 3] = self.p0 + c[:3]
+            thetas[i] = self.theta0 + c[6]
+        Q, ok = self.kin.ik_batch(targets, q_parent, thetas)
+        # every child's short motion, checked in one batch
+        res = self.problem.resolution
+        pts, owner = [], []
+        for i in np.flatnonzero(ok):
+            n = max(1, int(np.ceil(np.max(np.abs(Q[i] - q_parent)) / res)))
+            t = np.arange(1, n + 1, dtype=float)[:, None] / n
+            pts.append(q_parent + (Q[i] - q_parent) * t)
+            owner += [i] * n
+        valid = ok.copy()
+        if pts:
+            batch = getattr(self.problem.is_valid, "batch", None)
+            P = np.vstack(pts)
+            good = (
+                batch(P) if batch is not None else np.array([self.problem.is_valid(x) for x in P])
+            )
+            owner_arr = np.array(owner)
+            for i in np.unique(owner_arr[~good]):
+                valid[i] = False
+        return [(k, Q[i] if valid[i] else None) for i, k in enumerate(keys)]
+
     def motion_valid(self, a: np.ndarray, b: np.ndarray) -> bool:
         return self.segment_valid(a, b, self.problem.is_valid, self.problem.resolution)
 
@@ -189,6 +232,7 @@ class AraStarPlanner(Planner):
 
     def _search(self, lat: _Lattice, deadline: float, info: dict) -> tuple[list, int] | None:
         cfg = self.config
+        t_start = time.perf_counter()
         start_key = (0,) * lat.dim
         q_of: dict[tuple, np.ndarray] = {start_key: lat.start}
         c_of: dict[tuple, np.ndarray] = {start_key: lat.coords(start_key)}
@@ -240,14 +284,11 @@ class AraStarPlanner(Planner):
                         cost = g[key] + hk
                         if cost < goal_g:
                             goal_g, goal_parent, goal_index = cost, key, gk
-                for prim in lat.prims:
-                    child = tuple(int(a + b) for a, b in zip(key, prim, strict=True))
+                for child, q in lat.children(key, q_of[key]):
                     if child not in q_of:
-                        q = lat.config_of(child, q_of[key])
-                        if q is None or not lat.motion_valid(q_of[key], q):
-                            q_of[child] = None  # type: ignore[assignment]
+                        q_of[child] = q  # type: ignore[assignment]
+                        if q is None:
                             continue
-                        q_of[child] = q
                         c_of[child] = lat.coords(child)
                     if q_of[child] is None:
                         continue
@@ -260,6 +301,9 @@ class AraStarPlanner(Planner):
                         else:
                             push(child)
             if goal_parent is not None:
+                if solution is None:
+                    info["first_solution_s"] = time.perf_counter() - t_start
+                    deadline = min(deadline, time.perf_counter() + cfg.deliberation)
                 path = [lat.goals[goal_index]]
                 k: tuple | None = goal_parent
                 while k is not None:
