@@ -295,3 +295,16 @@ def test_powell_dogleg_solves_a_nonlinear_least_squares_problem():
     x, r, nfev = powell_dogleg(fun_jac, np.array([-1.2, 1.0]), np.ones(2), 200, xtol=1e-10)
     np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-6)
     assert nfev < 200
+
+
+def test_logged_cloud_is_the_decimated_frame(result, camera, frame):
+    points, colors = result.points, result.colors
+    assert points.shape[1] == 3 and colors.shape == (len(points), 3)
+    assert colors.dtype == np.uint8
+    # every second sample at stride 1: a quarter of the valid pixels
+    assert len(points) == np.isfinite(frame.depth[::2, ::2]).sum()
+    np.testing.assert_allclose(
+        points,
+        camera.backproject(frame.depth)[::2, ::2][np.isfinite(frame.depth[::2, ::2])],
+        atol=1e-5,
+    )
