@@ -136,7 +136,10 @@ def simulate_conveyor(
         None, "--belt-speed", help="Belt speed in dynamic mode, m/s (config conveyor.belt_speed)."
     ),
     objects: list[str] | None = typer.Option(
-        None, "--objects", help="Object types, cycled over the picks (config conveyor.objects)."
+        None,
+        "--objects",
+        help="Object types, cycled over the picks: repeat or comma-separate "
+        "(config conveyor.objects).",
     ),
     planner: str | None = typer.Option(
         None, "--planner", help="Planner plugin: ompl, ompl:ALGORITHM (e.g. ompl:PRM), arastar."
@@ -159,7 +162,9 @@ def simulate_conveyor(
         raise BadInput("--belt-speed must be positive in dynamic mode", "use --mode static")
     if scheduler and inv.config.executor.name == "local":
         raise BadInput("--scheduler is a dask option", "add --executor dask")
-    names = list(objects) if objects else list(cfg.objects)
+    # --objects a --objects b, or --objects a,b
+    given = [n.strip() for o in (objects or []) for n in o.split(",") if n.strip()]
+    names = given or list(cfg.objects)
     if not names:
         raise BadInput("no objects to put on the belt", "give --objects NAME ...")
     resolved = inv.resolved
