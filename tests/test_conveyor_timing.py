@@ -70,6 +70,7 @@ def test_arrival_prediction_on_a_synthetic_track():
     # a static object: pick at once, where it is
     still = predict_arrival(0.3, 0.0, 0.0, 0.001, 0.0, 5.0, np.array([0.2, 0.0]))
     assert still.t_pred is None and still.x == 0.3
+    assert np.all(still.velocity == 0.0)  # so no grasp counts as chasing or blocked
     # an object past the centre arrives in the past
     past = predict_arrival(0.1, 0.0, 0.0, -0.33, 0.0, 5.0, np.array([0.2, 0.0]))
     assert past.t_pred < 5.0

@@ -85,8 +85,8 @@ def predict_arrival(
         d = d / np.linalg.norm(d)
         v = float(v @ d) * d
     speed = float(np.linalg.norm(v))
-    if speed < min_speed:
-        return Arrival(None, float(x), float(y), float(yaw), v)
+    if speed < min_speed:  # static: no motion to chase or to block
+        return Arrival(None, float(x), float(y), float(yaw), np.zeros(2))
     u = v / speed
     s = float(np.dot(np.asarray(centre[:2], dtype=float) - (x, y), u))
     dt = s / speed

@@ -368,7 +368,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
             q, qd = seg.sample(seg.time_at_waypoint(1) + world.time - t1)
             arm.command(world, q, qd)
             scene.step(1)
-        _hold(scene, arm, seg.waypoints[-1], until=world.time + 0.15)
+        _hold(scene, arm, seg.waypoints[-1], until=world.time + 0.05)
         if not _held(world, arm, body, layout):
             rec["cause"] = "bounced" if _knocked(world, body, layout) else "missed_or_fumbled"
             return _finish(rec, world.time - t_spawn, world, body)
@@ -389,9 +389,9 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
             "hand": np.round(ap.kinematics.fk(arm.q(world))[:3, 3], 4).tolist(),
             "held": _held(world, arm, body, None),
         }
-        _hold(scene, arm, place.waypoints[-1], until=world.time + 0.15)  # let it settle
+        _hold(scene, arm, place.waypoints[-1], until=world.time + 0.1)  # let it settle
         arm.set_fingers(world, FINGER_OPEN)
-        _hold(scene, arm, place.waypoints[-1], until=world.time + 0.5)
+        _hold(scene, arm, place.waypoints[-1], until=world.time + 0.3)
         # back the open hand out along its approach (an object hooked over the fingers,
         # a candlestick's cup or a basket's handle, slides off them), then up, clear of
         # the object standing in the bin, before the return motion
@@ -401,13 +401,14 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         rec["release"]["after_open"] = np.round(world.body_pose(body)[:3, 3], 4).tolist()
         if retreat is not None:
             _run(scene, arm, retreat)
-        _hold(scene, arm, arm.q(world), until=world.time + 0.3)
-        in_bin = _in_bin(world, body, layout.arms[k].bin)
-        # return to the waiting configuration (part of the cycle time)
+        # return to the waiting configuration (part of the cycle time; its planning too)
+        w3 = time.perf_counter()
         ret, _ = ap.plan_return(arm.q(world), rng)
+        _hold(scene, arm, arm.q(world), world.time + max(time.perf_counter() - w3, 0.0))
         if ret is not None:
             _run(scene, arm, ret)
-        if in_bin:
+        # judged once the arm is back: the object has settled in the bin meanwhile
+        if _in_bin(world, body, layout.arms[k].bin):
             rec["outcome"] = "success"
         else:
             rec["cause"] = "dropped"
