@@ -231,11 +231,6 @@ class PerceptionConfig(Section):
     truncation: float = Field(
         0.02, gt=0, description="The distance-field cost is truncated at this distance (m)."
     )
-    hop: float = Field(
-        0.008,
-        ge=0,
-        description="Localization: probe this far (m; ×10 rad/m in yaw) around the optimum, 0 off.",
-    )
     yaw_starts: int = Field(
         12, ge=1, description="Initial yaws tried per symmetry period (batch, best refined)."
     )

@@ -417,17 +417,6 @@ def powell_dogleg(
     return x, r, nfev
 
 
-#: unit probes around a local minimum: ±x, ±y, the four diagonals, ±yaw (scaled units)
-_HOPS = np.array(
-    [
-        [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0],
-        [0.7, 0.7, 0], [0.7, -0.7, 0], [-0.7, 0.7, 0], [-0.7, -0.7, 0],
-        [0, 0, 1], [0, 0, -1],
-    ],
-    dtype=float,
-)  # fmt: skip
-
-
 class DistanceFieldLocalizer:
     """Planar pose of one object type from surface points, by its truncated distance field.
 
@@ -447,9 +436,7 @@ class DistanceFieldLocalizer:
         yaw_starts: int = 12,
         method: str = "dogleg",
         max_evaluations: int = 40,
-        hop: float = 0.0,
     ) -> None:
-        self.hop = float(hop)  # m; 0: no probing
         self.symmetry_order = int(symmetry_order)
         self.period = 0.0 if self.symmetry_order == 0 else TWO_PI / self.symmetry_order
         self.truncation = float(truncation)
@@ -574,18 +561,6 @@ class DistanceFieldLocalizer:
             return sol.x, sol.fun, int(sol.nfev)
 
         q, r, nfev = refine(q0)
-        if self.hop > 0:
-            # thin walls and rims make local minima a wall's thickness apart: probe the
-            # neighbourhood once (one batch) and refine again from a better neighbour
-            hops = q + self.hop * _HOPS[:, : len(q)] * scale / 0.01
-            poses = hops if sym else np.column_stack([hops, np.zeros(len(hops))])
-            costs = self.batch_cost(xy, h, poses)
-            k = int(np.argmin(costs))
-            if costs[k] < 0.98 * float(r @ r):
-                q2, r2, n2 = refine(hops[k])
-                nfev += n2
-                if float(r2 @ r2) < float(r @ r):
-                    q, r = q2, r2
         yaw = 0.0
         if sym:
             yaw = float((q[2] + self.period / 2) % self.period - self.period / 2)
@@ -681,7 +656,6 @@ class Perception:
                 yaw_starts=config.yaw_starts,
                 method=config.method,
                 max_evaluations=config.max_evaluations,
-                hop=config.hop,
             )
             for name, m in self.models.items()
         }
