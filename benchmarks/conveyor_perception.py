@@ -65,13 +65,13 @@ def _setup():
     return perception, frames
 
 
-def _run() -> list:
+def _run(clock=time.perf_counter) -> list:
     perception, frames = _setup()
     results = []
     for frame in frames:
-        t = time.perf_counter()
+        t = clock()
         result = perception.process(frame)
-        results.append((1e3 * (time.perf_counter() - t), result))
+        results.append((1e3 * (clock() - t), result))
     return results
 
 
@@ -79,6 +79,12 @@ def _run() -> list:
 def perception_frame() -> float:
     """Perception of one 640×480 RGB-D frame, 3 objects, rendering excluded (≤ 20 ms)."""
     return float(np.mean([ms for ms, _ in _run()]))
+
+
+@figure("perception_frame_cpu", "ms", repeat=3)
+def perception_frame_cpu() -> float:
+    """The same in CPU time of the process (what a busy shared machine does not inflate)."""
+    return float(np.mean([ms for ms, _ in _run(time.process_time)]))
 
 
 @figure("localize", "ms", repeat=3)
