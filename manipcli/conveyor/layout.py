@@ -46,7 +46,7 @@ class ArmSite:
     T_world_base: np.ndarray  # (4, 4)
     workspace_centre: np.ndarray  # (3,) on the belt surface
     bin: Box
-    drop_point: np.ndarray  # (3,) above the bin's centre, ``drop_height`` over the rim
+    drop_point: np.ndarray  # (3,) bin centre, ``release_clearance`` above its floor
 
 
 @dataclass(frozen=True)
@@ -59,9 +59,10 @@ class ConveyorLayout:
     belt_thickness: float = 0.08
     arm_x: tuple[float, float] = (0.2, -0.6)
     arm_y: float = 0.52
-    bin_size: tuple[float, float, float] = (0.5, 0.5, 0.3)
+    bin_size: tuple[float, float, float] = (0.5, 0.5, 0.25)
+    bin_stand: float = 0.25  # bins stand on blocks: the hand can set objects down inside
     bin_offset: tuple[float, float] = (0.46, 0.24)  # from the base: outwards along x, along +y
-    drop_height: float = 0.06  # the object's bottom above the bin's rim when released
+    release_clearance: float = 0.02  # the object's bottom above the bin's floor at release
     belt_direction: tuple[float, float] = (-1.0, 0.0)
     arms: list[ArmSite] = field(init=False)
 
@@ -72,8 +73,8 @@ class ConveyorLayout:
             T = T_from_xyz_rpy((x, self.arm_y, self.belt_height), (0.0, 0.0, -np.pi / 2))
             bx = x + side * self.bin_offset[0]
             by = self.arm_y + self.bin_offset[1]
-            box = Box(f"bin{k}", (bx, by, 0.5 * self.bin_size[2]), self.bin_size)
-            drop = np.array([bx, by, self.bin_size[2] + self.drop_height])
+            box = Box(f"bin{k}", (bx, by, self.bin_stand + 0.5 * self.bin_size[2]), self.bin_size)
+            drop = np.array([bx, by, self.bin_stand + 0.01 + self.release_clearance])
             arms.append(
                 ArmSite(
                     name="far" if side > 0 else "near",
@@ -111,7 +112,19 @@ class ConveyorLayout:
         """The boxes one arm can reach: the belt, its pedestal, its bin (as one solid box,
         a conservative stand-in for walls and floor: the hand never goes inside)."""
         others = [self.arm_column(a) for a in self.arms if a is not arm]
-        return [self.belt_box(), self.pedestal(arm), arm.bin, *others]
+        return [self.belt_box(), self.pedestal(arm), arm.bin, bin_stand(arm.bin), *others]
+
+    def arm_place_obstacles(self, arm: ArmSite) -> list[Box]:
+        """``arm_obstacles`` with the arm's bin as walls and floor: placing lowers the
+        object into the bin (set down, not dropped, so a hooked object comes free)."""
+        others = [self.arm_column(a) for a in self.arms if a is not arm]
+        return [
+            self.belt_box(),
+            self.pedestal(arm),
+            *bin_walls(arm.bin),
+            bin_stand(arm.bin),
+            *others,
+        ]
 
     def arm_column(self, arm: ArmSite) -> Box:
         """The space an arm fills in its waiting configuration: the other arm avoids it."""
@@ -126,7 +139,7 @@ class ConveyorLayout:
         out = [self.belt_box()]
         out += [self.pedestal(a) for a in self.arms]
         for a in self.arms:
-            out += bin_walls(a.bin)
+            out += [*bin_walls(a.bin), bin_stand(a.bin)]
         return out
 
     def camera_pose(self, mode: str) -> np.ndarray:
@@ -138,11 +151,18 @@ class ConveyorLayout:
         return look_at((mid, 0.45, 1.35), (mid + 0.75, 0.0, self.belt_height))
 
 
+def bin_stand(box: Box) -> Box:
+    """The block a bin stands on, from the floor to the bin's bottom."""
+    (cx, cy, cz), (sx, sy, sz) = box.centre, box.size
+    bottom = cz - sz / 2
+    return Box(f"{box.name}-stand", (cx, cy, bottom / 2), (sx, sy, bottom))
+
+
 def bin_walls(box: Box, wall: float = 0.01) -> list[Box]:
     """Four walls and a floor of an open bin (boxes)."""
     (cx, cy, cz), (sx, sy, sz) = box.centre, box.size
     return [
-        Box(f"{box.name}-floor", (cx, cy, wall / 2), (sx, sy, wall)),
+        Box(f"{box.name}-floor", (cx, cy, cz - sz / 2 + wall / 2), (sx, sy, wall)),
         Box(f"{box.name}-x0", (cx - sx / 2 + wall / 2, cy, cz), (wall, sy, sz)),
         Box(f"{box.name}-x1", (cx + sx / 2 - wall / 2, cy, cz), (wall, sy, sz)),
         Box(f"{box.name}-y0", (cx, cy - sy / 2 + wall / 2, cz), (sx, wall, sz)),

@@ -152,9 +152,11 @@ class ArmPlanner:
         upright_tolerance: float = np.deg2rad(15.0),
         max_tuples: int = 8,
         resolution: float = DEFAULT_RESOLUTION,
+        place_obstacles: list | None = None,
     ) -> None:
         self.T_world_base = np.asarray(T_world_base, dtype=float)
         self.obstacles = list(obstacles)
+        self.place_obstacles = list(place_obstacles) if place_obstacles else self.obstacles
         self.collision = ArmCollision(self.T_world_base, obstacles, margin=margin)
         self.grasp_collision = ArmCollision(self.T_world_base, obstacles, margin=-0.005)
         self.planner = planner
@@ -267,7 +269,7 @@ class ArmPlanner:
 
     def upright_valid(self, R_ref: np.ndarray, attached: np.ndarray | None) -> UprightValidity:
         """``is_valid`` with the upright constraint relative to hand orientation ``R_ref``."""
-        col = ArmCollision(self.T_world_base, self.obstacles, self.collision.margin, attached)
+        col = ArmCollision(self.T_world_base, self.place_obstacles, self.collision.margin, attached)
         return UprightValidity(col, R_ref, self.upright_tolerance)
 
     def plan_place(
@@ -308,14 +310,10 @@ class ArmPlanner:
             p = np.array([q_post, q_turn])
             if path_valid(p, is_valid, self.resolution):
                 info["method"] = "base turn"
-                # then down to the drop height, so the object is not thrown in
-                T_down = panda.fk(q_turn, self.T_world_base)
-                T_down[2, 3] = min(T_down[2, 3], drop[2])
-                q_down = panda.ik(T_down, q_turn, self.T_world_base)
-                if q_down is not None and path_valid(
-                    np.array([q_turn, q_down]), is_valid, self.resolution
-                ):
-                    p = np.array([q_post, q_turn, q_down])
+                # then down into the bin, as low as reachable (set down, not thrown in)
+                down = self._descend(q_turn, drop[2], is_valid)
+                if len(down) > 1:
+                    p = np.vstack([q_post[None], shortcut(down, is_valid, self.resolution)])
                     info["method"] = "base turn, down"
                 info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
                 return time_parameterize(p, self.speed_scale), info
@@ -362,6 +360,23 @@ class ArmPlanner:
             path = shortcut(result.path, is_valid, self.resolution)
         info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
         return time_parameterize(path, self.speed_scale), info
+
+    def _descend(self, q: np.ndarray, z_target: float, is_valid, step: float = 0.04) -> np.ndarray:
+        """(k, 7) joints moving the hand straight down from ``q`` in ``step`` steps to
+        ``z_target``, or as far as IK and ``is_valid`` allow (k >= 1, q first)."""
+        T = panda.fk(q, self.T_world_base)
+        out = [np.asarray(q, dtype=float)]
+        z = T[2, 3]
+        while z > z_target + 1e-9:
+            z = max(z_target, z - step)
+            T[2, 3] = z
+            qn = panda.ik(T, out[-1], self.T_world_base, max_iterations=60)
+            if qn is None or not is_valid(qn) or np.max(np.abs(qn - out[-1])) > 0.5:
+                break
+            if not path_valid(np.array([out[-1], qn]), is_valid, self.resolution):
+                break
+            out.append(qn)
+        return np.array(out)
 
     def _task_space_line(
         self, q_from: np.ndarray, Tb: np.ndarray, is_valid, steps: int = 16
@@ -416,7 +431,8 @@ class ArmPlanner:
             if q_up is not None:
                 path.append(q_up)
         p = np.array(path)
-        if len(p) < 2 or not path_valid(p, self.collision, self.resolution):
+        col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
+        if len(p) < 2 or not path_valid(p, col, self.resolution):
             return None
         return time_parameterize(p, self.speed_scale)
 
@@ -426,22 +442,31 @@ class ArmPlanner:
         """A trajectory back to the waiting configuration."""
         t0 = time.perf_counter()
         q_from = np.asarray(q_from, dtype=float)
-        if path_valid(np.array([q_from, self.q_wait]), self.collision, self.resolution):
+        # from above the bin: its walls, not the solid stand-in, are the obstacle
+        col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
+        T_up = panda.fk(q_from, self.T_world_base)
+        T_up[2, 3] = max(T_up[2, 3], self.T_world_base[2, 3] + 0.35)
+        q_up = panda.ik(T_up, q_from, self.T_world_base)
+        if path_valid(np.array([q_from, self.q_wait]), col, self.resolution):
             path = np.array([q_from, self.q_wait])
+        elif q_up is not None and path_valid(
+            np.array([q_from, q_up, self.q_wait]), col, self.resolution
+        ):
+            path = np.array([q_from, q_up, self.q_wait])
         else:
             problem = PlanningProblem(
                 start=q_from,
                 goals=[self.q_wait],
                 lower=panda.LOWER,
                 upper=panda.UPPER,
-                is_valid=self.collision,
+                is_valid=col,
                 time_limit=max(self.time_limit, 0.5),
                 resolution=self.resolution,
             )
             result = self.planner.plan(problem, rng)
             if result.path is None:
                 return None, {"reason": "no return path"}
-            path = shortcut(result.path, self.collision, self.resolution)
+            path = shortcut(result.path, col, self.resolution)
         return time_parameterize(path, self.speed_scale), {
             "planning_ms": 1e3 * (time.perf_counter() - t0)
         }

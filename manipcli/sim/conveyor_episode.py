@@ -116,6 +116,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 speed_scale=cfg.speed_scale,
                 chase_angle=math.radians(cfg.chase_angle_deg),
                 upright_tolerance=math.radians(cfg.upright_tolerance_deg),
+                place_obstacles=layout.arm_place_obstacles(site),
             )
             for site in layout.arms
         ]
@@ -395,7 +396,11 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         # back the open hand out along its approach (an object hooked over the fingers,
         # a candlestick's cup or a basket's handle, slides off them), then up, clear of
         # the object standing in the bin, before the return motion
-        retreat = ap.retreat(arm.q(world), 0.10, up=0.25)
+        retreat = None
+        for back, up in ((0.10, 0.25), (0.05, 0.25), (0.0, 0.3)):
+            retreat = ap.retreat(arm.q(world), back, up=up)
+            if retreat is not None:
+                break
         rec["release"]["retreat"] = retreat is not None
         rec["release"]["fingers"] = arm.finger_positions(world).tolist()
         rec["release"]["after_open"] = np.round(world.body_pose(body)[:3, 3], 4).tolist()
@@ -405,6 +410,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         w3 = time.perf_counter()
         ret, _ = ap.plan_return(arm.q(world), rng)
         _hold(scene, arm, arm.q(world), world.time + max(time.perf_counter() - w3, 0.0))
+        rec["returned"] = ret is not None
         if ret is not None:
             _run(scene, arm, ret)
         # judged once the arm is back: the object has settled in the bin meanwhile

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from manipcli.conveyor import panda
-from manipcli.conveyor.layout import ArmSite, ConveyorLayout, bin_walls
+from manipcli.conveyor.layout import ArmSite, ConveyorLayout, bin_stand, bin_walls
 from manipcli.sim.world import World
 
 ARM_TORQUES = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
@@ -91,7 +91,8 @@ class SimArm:
         self.command(world, q, np.zeros(7))
 
     def q(self, world: World) -> np.ndarray:
-        return world.joint_positions(self.body, self.joints)
+        """Joint encoders (7,); clamped into the limits (the motors overshoot by ~1e-10)."""
+        return np.clip(world.joint_positions(self.body, self.joints), panda.LOWER, panda.UPPER)
 
     def set_fingers(self, world: World, opening: float) -> None:
         """Drive both fingers to ``opening`` per finger (0 closed, 0.04 open)."""
@@ -173,7 +174,7 @@ def build_scene(world: World, layout: ConveyorLayout, belt_speed: float) -> Conv
         world.add_box(p.size, _T(p.centre), mass=0.0, color=(0.5, 0.5, 0.55, 1.0))
     bins = []
     for arm in layout.arms:
-        for wall in bin_walls(arm.bin):
+        for wall in [*bin_walls(arm.bin), bin_stand(arm.bin)]:
             bins.append(
                 world.add_box(wall.size, _T(wall.centre), mass=0.0, color=(0.2, 0.45, 0.8, 1.0))
             )
