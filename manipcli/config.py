@@ -303,7 +303,7 @@ class ConveyorConfig(Section):
         15.0, gt=0, description="Largest tilt of the grasped object while placing (degrees)."
     )
     close_lead: float = Field(
-        0.15, ge=0, description="Start closing the fingers this long before the grasp pose (s)."
+        0.05, ge=0, description="Start closing the fingers this long before the grasp pose (s)."
     )
     collision_margin: float = Field(
         0.01, ge=0, description="Clearance the planner keeps from belt, bins and pedestals (m)."

@@ -114,7 +114,7 @@ def is_chase(
     return float(np.dot(d / n, v / speed)) > math.cos(angle)
 
 
-def blocks_path(T_grasp: np.ndarray, velocity: np.ndarray, limit: float = 0.7) -> bool:
+def blocks_path(T_grasp: np.ndarray, velocity: np.ndarray, limit: float = 0.9) -> bool:
     """Whether the fingers' closing axis (hand y) runs along the object's velocity.
 
     Then one finger stands in the moving object's path as the hand arrives: the object
