@@ -153,10 +153,12 @@ class ArmPlanner:
         max_tuples: int = 8,
         resolution: float = DEFAULT_RESOLUTION,
         place_obstacles: list | None = None,
+        drop_radius: float = 0.12,
     ) -> None:
         self.T_world_base = np.asarray(T_world_base, dtype=float)
         self.obstacles = list(obstacles)
         self.place_obstacles = list(place_obstacles) if place_obstacles else self.obstacles
+        self.drop_radius = float(drop_radius)  # how far from the bin's centre a drop may be
         self.collision = ArmCollision(self.T_world_base, obstacles, margin=margin)
         self.grasp_collision = ArmCollision(self.T_world_base, obstacles, margin=-0.005)
         self.planner = planner
@@ -302,19 +304,30 @@ class ArmPlanner:
         info: dict[str, Any] = {"start_valid": bool(is_valid(q_post))}
         # simplest first: turn the base joint only (the hand turns about the vertical,
         # upright exactly), the long way round if the short one leaves the joint range
-        for t in sorted((turn, turn - 2 * np.pi, turn + 2 * np.pi), key=abs):
-            q_turn = q_post.copy()
-            q_turn[0] += t
-            if not panda.LOWER[0] <= q_turn[0] <= panda.UPPER[0]:
-                continue
-            p = np.array([q_post, q_turn])
-            if path_valid(p, is_valid, self.resolution):
-                info["method"] = "base turn"
+        # from the postgrasp, or from higher up (clear of the pedestal and the bin's rim)
+        starts = [np.array([q_post])]
+        up = self._descend(q_post, T0[2, 3] + 0.2, is_valid)
+        if len(up) > 1:
+            starts.append(up)
+        for lead in starts:
+            q_from = lead[-1]
+            for t in sorted((turn, turn - 2 * np.pi, turn + 2 * np.pi), key=abs):
+                q_turn = q_from.copy()
+                # as far as the base joint goes: the bin is wide, the hand need only be
+                # over its middle part
+                q_turn[0] = np.clip(q_turn[0] + t, panda.LOWER[0] + 0.01, panda.UPPER[0] - 0.01)
+                hand = panda.fk(q_turn, self.T_world_base)[:2, 3]
+                if np.linalg.norm(hand - np.asarray(self.drop_point)[:2]) > self.drop_radius:
+                    continue
+                if not path_valid(np.array([q_from, q_turn]), is_valid, self.resolution):
+                    continue
+                info["method"] = "base turn" if len(lead) == 1 else "up, base turn"
+                p = np.vstack([lead, q_turn[None]])
                 # then down into the bin, as low as reachable (set down, not thrown in)
                 down = self._descend(q_turn, drop[2], is_valid)
                 if len(down) > 1:
-                    p = np.vstack([q_post[None], shortcut(down, is_valid, self.resolution)])
-                    info["method"] = "base turn, down"
+                    p = np.vstack([lead, shortcut(down, is_valid, self.resolution)])
+                    info["method"] += ", down"
                 info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
                 return time_parameterize(p, self.speed_scale), info
         q_drop = self._drop_config(T0, turn, q_post, is_valid, drop)
@@ -362,13 +375,14 @@ class ArmPlanner:
         return time_parameterize(path, self.speed_scale), info
 
     def _descend(self, q: np.ndarray, z_target: float, is_valid, step: float = 0.04) -> np.ndarray:
-        """(k, 7) joints moving the hand straight down from ``q`` in ``step`` steps to
-        ``z_target``, or as far as IK and ``is_valid`` allow (k >= 1, q first)."""
+        """(k, 7) joints moving the hand straight down (or up) from ``q`` in ``step`` steps
+        to ``z_target``, or as far as IK and ``is_valid`` allow (k >= 1, q first)."""
         T = panda.fk(q, self.T_world_base)
         out = [np.asarray(q, dtype=float)]
         z = T[2, 3]
-        while z > z_target + 1e-9:
-            z = max(z_target, z - step)
+        sign = 1.0 if z_target > z else -1.0
+        while sign * (z_target - z) > 1e-9:
+            z = min(z_target, z + step) if sign > 0 else max(z_target, z - step)
             T[2, 3] = z
             qn = panda.ik(T, out[-1], self.T_world_base, max_iterations=60)
             if qn is None or not is_valid(qn) or np.max(np.abs(qn - out[-1])) > 0.5:

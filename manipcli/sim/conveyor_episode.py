@@ -382,6 +382,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         _hold(scene, arm, seg.waypoints[-1], until=world.time + advance_hold)
         rec["place"] = {k2: v for k2, v in info.items() if k2 != "grasp_counts"}
         if place is None:
+            rec["place"]["q_postgrasp"] = arm.q(world).tolist()  # to reproduce the query
             rec["cause"] = "dropped"  # never reached the bin with the object
             return _finish(rec, world.time - t_spawn, world, body)
         _run(scene, arm, place)
