@@ -234,6 +234,9 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                     track.vy,
                     track.t,
                     site.workspace_centre,
+                    # a stopped belt is known: a static object's track jitters (a basket's
+                    # fit hops between local minima) and must not read as motion
+                    min_speed=0.1 if mode == "static" else 0.02,
                     direction=layout.direction,
                 )
                 if arrival.t_pred is not None and arrival.t_pred < t_now + 0.2:
