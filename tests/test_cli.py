@@ -8,10 +8,10 @@ from manipcli.runs.reader import read_run
 def test_help_lists_the_delivered_subcommands(manip):
     r = manip("--help")
     assert r.returncode == 0
-    for name in ("model-object", "record-grasp", "plugins", "config"):
+    for name in ("model-object", "record-grasp", "plugins", "config", "simulate-conveyor"):
         assert name in r.stdout
     # nothing that is not delivered yet is advertised
-    for name in ("simulate-tactile", "simulate-conveyor", "analyse", "not implemented"):
+    for name in ("simulate-tactile", "analyse", "not implemented"):
         assert name not in r.stdout
 
 
@@ -24,6 +24,8 @@ def test_plugins_lists_the_builtins_with_distribution_and_version(manip):
         ("objects", "builtin"),
         ("executors", "local"),
         ("executors", "dask"),
+        ("planners", "ompl"),
+        ("planners", "arastar"),
     ]:
         assert key in got
         assert got[key]["distribution"] == "manip" and got[key]["version"]
