@@ -431,10 +431,16 @@ class ArmPlanner:
         return None
 
     def retreat(self, q: np.ndarray, distance: float, up: float = 0.0) -> TimedTrajectory | None:
-        """The hand backwards along its approach axis by ``distance``, then ``up``; or None."""
+        """The hand back along its (horizontal) approach by ``distance``, then ``up``; or None."""
         q = np.asarray(q, dtype=float)
         T = panda.fk(q, self.T_world_base)
-        T[:3, 3] -= distance * T[:3, 2]
+        # back out horizontally: a tilted approach would lift a drip pan or a handle
+        # resting on the open fingers, and the object with it
+        back = T[:3, 2].copy()
+        back[2] = 0.0
+        n = float(np.linalg.norm(back))
+        if n > 1e-6:
+            T[:3, 3] -= distance * back / n
         path = [q]
         q_back = panda.ik(T, q, self.T_world_base)
         if q_back is not None:
