@@ -321,6 +321,163 @@ class FitConfig(Section):
     )
 
 
+class PerceptionConfig(Section):
+    """The conveyor system's perception and tracking (paper section III)."""
+
+    stride: int = Field(
+        2, ge=1, le=8, description="Use every stride-th pixel of each image row and column."
+    )
+    surface_period: float = Field(
+        10.0, gt=0, description="Re-estimate the work surface this often (s of frame time)."
+    )
+    surface_min_height: float = Field(
+        0.1, description="Ignore points below this height (m, the floor) when finding the surface."
+    )
+    surface_band: float = Field(
+        0.02, gt=0, description="Surface inliers lie within a band this thick in height (m)."
+    )
+    surface_min_fraction: float = Field(
+        0.1, gt=0, le=1, description="Least fraction of valid points a surface must hold."
+    )
+    above_min: float = Field(
+        0.008, ge=0, description="Points lower than this above the surface are dropped (m)."
+    )
+    above_max: float = Field(
+        0.5, gt=0, description="Points higher than this above the surface are dropped (m)."
+    )
+    edge_margin: float = Field(
+        0.01, ge=0, description="Points this close to the surface's side edges are dropped (m)."
+    )
+    cluster_bin: float = Field(
+        0.01, gt=0, description="Histogram bin along the belt direction for clustering (m)."
+    )
+    cluster_gap: float = Field(
+        0.02, ge=0, description="Empty stretch along the belt that separates two clusters (m)."
+    )
+    cluster_min_points: int = Field(
+        40, ge=1, description="Clusters with fewer points are ignored (at the decimated stride)."
+    )
+    hue_tolerance_deg: float = Field(
+        25.0, gt=0, le=180, description="Coarse recognition: largest hue difference (degrees)."
+    )
+    min_saturation: float = Field(
+        0.25, ge=0, le=1, description="Colour statistics use only pixels at least this saturated."
+    )
+    height_tolerance: float = Field(
+        0.04, ge=0, description="Coarse recognition: largest height difference to the model (m)."
+    )
+    extent_tolerance: float = Field(
+        0.04, ge=0, description="Coarse recognition: slack on the horizontal extent (m)."
+    )
+    max_points: int = Field(
+        200, ge=10, description="Localization uses at most this many points of a cluster."
+    )
+    truncation: float = Field(
+        0.02, gt=0, description="The distance-field cost is truncated at this distance (m)."
+    )
+    yaw_starts: int = Field(
+        12, ge=1, description="Initial yaws tried per symmetry period (batch, best refined)."
+    )
+    method: Literal["dogleg", "dogbox", "trf"] = Field(
+        "dogleg",
+        description="Localization optimiser: Powell's dogleg, or scipy least_squares' method.",
+    )
+    max_evaluations: int = Field(40, ge=2, description="Most cost evaluations of one localization.")
+    accept_mean_distance: float = Field(
+        0.006, gt=0, description="Accept a localization when its mean point distance is below (m)."
+    )
+    position_sigma: float = Field(
+        0.004, gt=0, description="Tracking: measurement noise of a detection's x and y (m)."
+    )
+    acceleration_sigma: float = Field(
+        0.02, ge=0, description="Tracking: process noise, white acceleration density (m/s²)."
+    )
+    initial_velocity_sigma: float = Field(
+        0.5, gt=0, description="Tracking: velocity σ of the first track (m/s)."
+    )
+    gate: float = Field(
+        16.0, gt=0, description="Tracking: largest squared Mahalanobis distance of a match."
+    )
+    gap_penalty: float = Field(
+        4.0, ge=0, description="Tracking: alignment score of a skip (a missed or a new object)."
+    )
+    track_timeout: float = Field(
+        1.0, gt=0, description="Tracking: drop a track not observed for this long (s)."
+    )
+    report_after: int = Field(
+        3, ge=1, description="Tracking: report a track after this many observations."
+    )
+    yaw_history: int = Field(
+        10, ge=1, description="Tracking: the RANSAC yaw uses this many recent yaw estimates."
+    )
+    yaw_inlier_deg: float = Field(
+        8.0, gt=0, description="Tracking: RANSAC inlier tolerance of a yaw estimate (degrees)."
+    )
+
+
+class ConveyorConfig(Section):
+    """The conveyor pick-and-place system (``simulate-conveyor``; paper sections IV, V)."""
+
+    belt_speed: float = Field(
+        0.33, ge=0, description="Belt surface speed in dynamic mode (m/s); the paper's top speed."
+    )
+    camera_rate: float = Field(
+        15.0, ge=10, le=30, description="Camera frame rate (Hz, the Kinect delivers 10 to 30)."
+    )
+    image_width: int = Field(640, ge=64, description="Rendered image width (px).")
+    image_height: int = Field(480, ge=48, description="Rendered image height (px).")
+    objects: list[str] = Field(
+        ["candlestick", "tallbottle", "shoe", "spritzer", "smallbasket", "bigbasket"],
+        description="Object types put on the belt, drawn uniformly per pick.",
+    )
+    planner: str = Field(
+        "ompl", description="Planner plugin (manip.planners): ompl, ompl:ALGORITHM or arastar."
+    )
+    planning_time: float = Field(
+        0.2, gt=0, description="Time limit of one planner call (s)."
+    )
+    speed_scale: float = Field(
+        1.0, gt=0, le=1, description="Fraction of the Panda's velocity/acceleration/jerk limits."
+    )
+    chase_angle_deg: float = Field(
+        60.0, ge=0, le=180, description="Reject grasps approaching within this angle of the "
+        "object's velocity (chase grasps)."
+    )
+    upright_tolerance_deg: float = Field(
+        15.0, gt=0, description="Largest tilt of the grasped object while placing (degrees)."
+    )
+    close_lead: float = Field(
+        0.05, ge=0, description="Start closing the fingers this long before the grasp pose (s)."
+    )
+    collision_margin: float = Field(
+        0.01, ge=0, description="Clearance the planner keeps from belt, bins and pedestals (m)."
+    )
+    entry_y: float = Field(
+        0.08, ge=0, description="Objects enter at a lateral offset uniform in ±entry_y (m)."
+    )
+    static_region: float = Field(
+        0.06, ge=0, description="Static mode: objects placed uniformly within ±this of the "
+        "workspace centre in x and y (m)."
+    )
+    detect_timeout: float = Field(
+        2.0, gt=0, description="Static mode: give up when no track is reported within (s)."
+    )
+    perception_latency: float = Field(
+        0.0, ge=0, description="Latency model: least time a frame's processing takes (s); "
+        "the simulation advances by max(this, the measured time)."
+    )
+    planning_latency: float = Field(
+        0.0, ge=0, description="Latency model: least time a planning round takes (s)."
+    )
+    clouds_per_pick: int = Field(
+        4, ge=0, description="Decimated point clouds per pick written to the run."
+    )
+    cloud_points: int = Field(
+        1500, ge=10, description="Points per logged cloud (decimated)."
+    )
+    perception: PerceptionConfig = PerceptionConfig()
+
+
 class ManipConfig(Section):
     """The root of the config tree."""
 
@@ -337,6 +494,7 @@ class ManipConfig(Section):
     analyse: AnalyseConfig = AnalyseConfig()
     postgrasp: PostGraspConfig = PostGraspConfig()
     fit: FitConfig = FitConfig()
+    conveyor: ConveyorConfig = ConveyorConfig()
     plugins: dict[str, dict[str, dict[str, Any]]] = Field(
         {}, description="Plugin sections, plugins.<kind>.<name>, validated by each plugin's Config."
     )

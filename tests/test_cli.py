@@ -19,10 +19,11 @@ def test_help_lists_the_delivered_subcommands(manip):
         "fit-task",
         "plugins",
         "config",
+        "simulate-conveyor",
     ):
         assert name in r.stdout
     # nothing that is not delivered yet is advertised
-    for name in ("simulate-conveyor", "not implemented"):
+    for name in ("not implemented",):
         assert name not in r.stdout
 
 
@@ -35,6 +36,8 @@ def test_plugins_lists_the_builtins_with_distribution_and_version(manip):
         ("objects", "builtin"),
         ("executors", "local"),
         ("executors", "dask"),
+        ("planners", "ompl"),
+        ("planners", "arastar"),
     ]:
         assert key in got
         assert got[key]["distribution"] == "manip" and got[key]["version"]

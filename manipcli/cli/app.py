@@ -45,6 +45,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "manipcli.cli.fit_task",
         "Fit a task's requirements φ(ε) by a GP from perturbed collect-task runs.",
     ),
+    "simulate-conveyor": (
+        "manipcli.cli.simulate_conveyor",
+        "Pick objects off a static table or a moving belt with two arms (conveyor paper).",
+    ),
     "plugins": (
         "manipcli.cli.plugins_cmd",
         "List every installed plugin: kind, name, distribution, version.",

@@ -1,0 +1,492 @@
+"""The manipulation pipeline of one arm (section IV): pick plan, place plan, return plan.
+
+``ArmPlanner`` holds one arm's kinematics, collision model and planner plugin. Given a
+track's arrival prediction it computes X_pg (``manipcli.conveyor.grasping``), sends the
+whole feasible pregrasp set to the planner as one goal set, shortcuts the path
+(``manipcli.conveyor.planning``), and times the pregrasp trajectory traj_p and the grasp
+trajectory traj_g (pregrasp → grasp → postgrasp) with ruckig
+(``manipcli.conveyor.timing``). The caller (the simulation loop) applies the paper's
+feasibility test with the wall-clock-honest t_now.
+
+The place motion keeps the hand upright: its roll and pitch (the direction of the grasped
+object's vertical) stay within ``upright_tolerance`` of their values at the postgrasp
+along the whole path, the paper's path constraint. It is first tried as a straight
+task-space move (position interpolated, yaw turned about the vertical) solved by IK at
+every step; if that is not feasible, the planner is asked with the constraint in
+``is_valid``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from manipcli.conveyor import panda
+from manipcli.conveyor.collision import ArmCollision
+from manipcli.conveyor.grasping import (
+    Arrival,
+    GraspTuple,
+    candidate_poses,
+    feasible_grasps,
+    head_on,
+    symmetry_turns,
+)
+from manipcli.conveyor.planning import DEFAULT_RESOLUTION, path_valid, shortcut
+from manipcli.conveyor.timing import TimedTrajectory, time_parameterize
+from manipcli.extension_points import Planner, PlanningProblem, PlanResult
+from manipcli.grasps.database import Grasp
+from manipcli.transforms import rot_z
+
+
+class ArmKinematics:
+    """FK and limit-respecting IK of one Panda at ``T_world_base``, for planners.
+
+    ``ik(T, q_seed, theta=None)``: joints or None; with ``theta`` the redundant joint
+    (``redundant_joint``) is frozen at that value (the task-space lattice's θ).
+    ``accept(q)``: optional validity filter of IK answers (collision).
+    """
+
+    redundant_joint = panda.REDUNDANT_JOINT
+
+    def __init__(self, T_world_base: np.ndarray, accept=None) -> None:
+        self.T_world_base = np.asarray(T_world_base, dtype=float)
+        self.accept = accept
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        return panda.fk(q, self.T_world_base)
+
+    def ik(self, T: np.ndarray, q_seed: np.ndarray, theta: float | None = None):
+        seed = np.asarray(q_seed, dtype=float).copy()
+        frozen = None
+        if theta is not None:
+            if not panda.LOWER[self.redundant_joint] <= theta <= panda.UPPER[self.redundant_joint]:
+                return None
+            seed[self.redundant_joint] = theta
+            frozen = self.redundant_joint
+        q = panda.ik(T, seed, self.T_world_base, frozen=frozen, max_iterations=30)
+        if q is not None and self.accept is not None and not self.accept(q):
+            return None
+        return q
+
+    def ik_batch(
+        self, T: np.ndarray, q_seed: np.ndarray, thetas: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``ik`` of N nearby targets (N, 4, 4) from one seed, θ frozen at ``thetas`` (N,):
+        joints (N, 7) and a mask of the solved ones within the joint limits."""
+        j = self.redundant_joint
+        Q0 = np.tile(np.asarray(q_seed, dtype=float), (len(T), 1))
+        Q0[:, j] = thetas
+        inside = (thetas >= panda.LOWER[j]) & (thetas <= panda.UPPER[j])
+        Q, ok = panda.ik_batch(T, Q0, self.T_world_base, frozen=j)
+        return Q, ok & inside
+
+
+@dataclass
+class ArmProblem(PlanningProblem):
+    """A ``PlanningProblem`` that also carries the arm's kinematics (for task-space planners)."""
+
+    kinematics: ArmKinematics | None = None
+
+
+@dataclass
+class PickPlan:
+    """The two trajectories of a pick, their predicted durations, and how they were found."""
+
+    tuple: GraspTuple
+    traj_p: TimedTrajectory
+    traj_g: TimedTrajectory  # pregrasp → grasp → postgrasp
+    d_pregrasp: float
+    d_grasp: float  # from the pregrasp until the grasp pose
+    path: np.ndarray  # (k, 7) shortcut pregrasp path
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def tilt(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle (rad) between the world vertical as seen in two hand orientations.
+
+    Zero when ``R_b`` is ``R_a`` turned about the world vertical only: the grasped
+    object stays upright.
+    """
+    za = R_a.T @ np.array([0.0, 0.0, 1.0])
+    zb = R_b.T @ np.array([0.0, 0.0, 1.0])
+    return float(np.arccos(np.clip(np.dot(za, zb), -1.0, 1.0)))
+
+
+class UprightValidity:
+    """Collision-free and upright: the world vertical in the hand frame stays within
+    ``tolerance`` (rad) of where it is in ``R_ref``. Callable, with a vectorised ``batch``."""
+
+    def __init__(self, collision: ArmCollision, R_ref: np.ndarray, tolerance: float) -> None:
+        self.collision = collision
+        self.z_ref = np.asarray(R_ref, dtype=float).T @ np.array([0.0, 0.0, 1.0])
+        self.cos_tol = float(np.cos(tolerance))
+
+    def __call__(self, q: np.ndarray) -> bool:
+        return bool(self.batch(np.asarray(q, dtype=float)[None])[0])
+
+    def batch(self, Q: np.ndarray) -> np.ndarray:
+        ok = self.collision.valid_batch(Q)
+        R = panda.link_frames_batch(Q, self.collision.T_world_base)[:, 7, :3, :3]
+        z = R[:, 2, :]  # the world vertical in each hand frame: row 2 of R
+        return ok & (z @ self.z_ref >= self.cos_tol)
+
+
+class ArmPlanner:
+    """One arm: waiting configuration, collision model, grasps → plans (module docstring)."""
+
+    def __init__(
+        self,
+        T_world_base: np.ndarray,
+        obstacles: list,
+        planner: Planner,
+        *,
+        q_wait: np.ndarray = panda.WAIT,
+        drop_point: np.ndarray | None = None,
+        margin: float = 0.01,
+        time_limit: float = 0.2,
+        speed_scale: float = 1.0,
+        chase_angle: float = np.deg2rad(60.0),
+        upright_tolerance: float = np.deg2rad(15.0),
+        max_tuples: int = 8,
+        resolution: float = DEFAULT_RESOLUTION,
+        place_obstacles: list | None = None,
+        drop_radius: float = 0.12,
+    ) -> None:
+        self.T_world_base = np.asarray(T_world_base, dtype=float)
+        self.obstacles = list(obstacles)
+        self.place_obstacles = list(place_obstacles) if place_obstacles else self.obstacles
+        self.drop_radius = float(drop_radius)  # how far from the bin's centre a drop may be
+        self.collision = ArmCollision(self.T_world_base, obstacles, margin=margin)
+        self.grasp_collision = ArmCollision(self.T_world_base, obstacles, margin=-0.005)
+        self.planner = planner
+        self.q_wait = np.asarray(q_wait, dtype=float)
+        self.drop_point = drop_point
+        self.time_limit = float(time_limit)
+        self.speed_scale = float(speed_scale)
+        self.chase_angle = float(chase_angle)
+        self.upright_tolerance = float(upright_tolerance)
+        self.max_tuples = int(max_tuples)
+        self.resolution = float(resolution)
+        self.kinematics = ArmKinematics(self.T_world_base, accept=self.collision.is_valid)
+
+    # ------------------------------------------------------------------ pick
+
+    def _ik_for_grasp(self, T: np.ndarray, q_seed: np.ndarray) -> np.ndarray | None:
+        q = panda.ik(T, q_seed, self.T_world_base)
+        if q is None:
+            return None
+        return q if self.grasp_collision.is_valid(q) else None
+
+    def grasp_set(
+        self, arrival: Arrival, grasps: list[Grasp], symmetry_order: int, z: float
+    ) -> tuple[list[GraspTuple], dict[str, int]]:
+        """X_pg for a predicted arrival (object frame on the surface at height ``z``)."""
+        cands = candidate_poses(grasps, arrival.T_world_obj(z), symmetry_turns(symmetry_order))
+        # most promising first: a moving object is best met head on (it runs into the
+        # open hand); a static one approached reaching away from the base, from above
+        out = np.array([arrival.x, arrival.y]) - self.T_world_base[:2, 3]
+        out /= max(float(np.linalg.norm(out)), 1e-9)
+
+        def natural(c) -> float:
+            a = c[3][:3, 3] - c[2][:3, 3]
+            a /= max(float(np.linalg.norm(a)), 1e-9)
+            if arrival.t_pred is not None:
+                return -head_on(c[2], c[3], arrival.velocity) + 0.3 * float(a[2])
+            return -(float(a[:2] @ out) - 0.5 * float(a[2]))
+
+        cands.sort(key=natural)
+        return feasible_grasps(
+            cands,
+            arrival.velocity,
+            self._ik_for_grasp,
+            self.q_wait,
+            self.chase_angle,
+            self.max_tuples,
+        )
+
+    def plan_pick(
+        self,
+        arrival: Arrival,
+        grasps: list[Grasp],
+        symmetry_order: int,
+        z: float,
+        rng: np.random.Generator,
+        q_start: np.ndarray | None = None,
+    ) -> tuple[PickPlan | None, dict[str, Any]]:
+        """traj_p and traj_g for the object, or None; info holds timings (ms) and counts."""
+        t0 = time.perf_counter()
+        start = self.q_wait if q_start is None else np.asarray(q_start, dtype=float)
+        tuples, counts = self.grasp_set(arrival, grasps, symmetry_order, z)
+        t1 = time.perf_counter()
+        info: dict[str, Any] = {"grasp_counts": counts, "grasp_ms": 1e3 * (t1 - t0)}
+        # the pregrasp must also be clear of the belt with the planner's margin
+        tuples = [g for g in tuples if self.collision.is_valid(g.q_pregrasp)]
+        if not tuples:
+            info["reason"] = "no feasible grasp"
+            return None, info
+        problem = ArmProblem(
+            start=start,
+            goals=[g.q_pregrasp for g in tuples],
+            lower=panda.LOWER,
+            upper=panda.UPPER,
+            is_valid=self.collision,
+            time_limit=self.time_limit,
+            resolution=self.resolution,
+            kinematics=self.kinematics,
+        )
+        result: PlanResult = self.planner.plan(problem, rng)
+        t2 = time.perf_counter()
+        info["planner_ms"] = 1e3 * (t2 - t1)
+        if result.path is None:
+            info["reason"] = "planner found no path"
+            info["planning_ms"] = 1e3 * (time.perf_counter() - t1)
+            return None, info
+        path = shortcut(result.path, self.collision, self.resolution)
+        t3 = time.perf_counter()
+        info["shortcut_ms"] = 1e3 * (t3 - t2)
+        info["planning_ms"] = 1e3 * (t3 - t1)  # planner + shortcutting, as the paper reports
+        chosen = tuples[int(result.goal_index)]
+        traj_p = time_parameterize(path, self.speed_scale)
+        traj_g = time_parameterize(
+            np.array([chosen.q_pregrasp, chosen.q_grasp, chosen.q_postgrasp]), self.speed_scale
+        )
+        info["timing_ms"] = 1e3 * (time.perf_counter() - t3)
+        info["waypoints"] = len(path)
+        info["goals"] = len(tuples)
+        plan = PickPlan(
+            tuple=chosen,
+            traj_p=traj_p,
+            traj_g=traj_g,
+            d_pregrasp=traj_p.duration,
+            d_grasp=traj_g.time_at_waypoint(1),
+            path=path,
+            info=dict(result.info),
+        )
+        return plan, info
+
+    # ------------------------------------------------------------------ place and return
+
+    def upright_valid(self, R_ref: np.ndarray, attached: np.ndarray | None) -> UprightValidity:
+        """``is_valid`` with the upright constraint relative to hand orientation ``R_ref``."""
+        col = ArmCollision(self.T_world_base, self.place_obstacles, self.collision.margin, attached)
+        return UprightValidity(col, R_ref, self.upright_tolerance)
+
+    def plan_place(
+        self,
+        q_post: np.ndarray,
+        rng: np.random.Generator,
+        attached: np.ndarray | None = None,
+        hang: float = 0.0,
+    ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
+        """An upright trajectory from the postgrasp to above this arm's bin, or None.
+
+        ``hang``: how far the object's bottom is below the hand (m); the hand stops that
+        much above ``drop_point`` so the object clears the rim.
+
+        The drop pose is the postgrasp orientation turned about the vertical by the
+        base's angle from grasp to bin. Tried in order: the straight joint-space move
+        (mostly the base joint turning, which keeps the hand upright), the same through a
+        configuration above the postgrasp, then the planner; every candidate is checked
+        against the upright constraint.
+        """
+        t0 = time.perf_counter()
+        q_post = np.asarray(q_post, dtype=float)
+        T0 = panda.fk(q_post, self.T_world_base)
+        drop = np.asarray(self.drop_point, dtype=float) + [0.0, 0.0, max(hang, 0.0)]
+        is_valid = self.upright_valid(T0[:3, :3], attached)
+        base = self.T_world_base[:3, 3]
+        a0 = np.arctan2(T0[1, 3] - base[1], T0[0, 3] - base[0])
+        a1 = np.arctan2(drop[1] - base[1], drop[0] - base[0])
+        turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+        info: dict[str, Any] = {"start_valid": bool(is_valid(q_post))}
+        # simplest first: turn the base joint only (the hand turns about the vertical,
+        # upright exactly), the long way round if the short one leaves the joint range
+        # from the postgrasp, or from higher up (clear of the pedestal and the bin's rim)
+        starts = [np.array([q_post])]
+        up = self._descend(q_post, T0[2, 3] + 0.2, is_valid)
+        if len(up) > 1:
+            starts.append(up)
+        for lead in starts:
+            q_from = lead[-1]
+            for t in sorted((turn, turn - 2 * np.pi, turn + 2 * np.pi), key=abs):
+                q_turn = q_from.copy()
+                # as far as the base joint goes: the bin is wide, the hand need only be
+                # over its middle part
+                q_turn[0] = np.clip(q_turn[0] + t, panda.LOWER[0] + 0.01, panda.UPPER[0] - 0.01)
+                hand = panda.fk(q_turn, self.T_world_base)[:2, 3]
+                if np.linalg.norm(hand - np.asarray(self.drop_point)[:2]) > self.drop_radius:
+                    continue
+                if not path_valid(np.array([q_from, q_turn]), is_valid, self.resolution):
+                    continue
+                info["method"] = "base turn" if len(lead) == 1 else "up, base turn"
+                p = np.vstack([lead, q_turn[None]])
+                # then down into the bin, as low as reachable (set down, not thrown in)
+                down = self._descend(q_turn, drop[2], is_valid)
+                if len(down) > 1:
+                    p = np.vstack([lead, shortcut(down, is_valid, self.resolution)])
+                    info["method"] += ", down"
+                info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
+                return time_parameterize(p, self.speed_scale), info
+        q_drop = self._drop_config(T0, turn, q_post, is_valid, drop)
+        if q_drop is None:
+            info["reason"] = "no upright drop configuration"
+            return None, info
+        T_up = T0.copy()
+        T_up[2, 3] = max(T0[2, 3], drop[2]) + 0.05
+        q_up = panda.ik(T_up, q_post, self.T_world_base)
+        candidates = [("joint line", np.array([q_post, q_drop]))]
+        if q_up is not None:
+            candidates.append(("via above", np.array([q_post, q_up, q_drop])))
+        path = None
+        for method, p in candidates:
+            if path_valid(p, is_valid, self.resolution):
+                path, info["method"] = p, method
+                break
+        if path is None:
+            for extra in (0.0, 0.5, -0.5, 1.0, -1.0):
+                T_b = np.eye(4)
+                T_b[:3, :3] = rot_z(turn + extra) @ T0[:3, :3]
+                T_b[:3, 3] = drop
+                p = self._task_space_line(q_post, T_b, is_valid)
+                if p is not None:
+                    path = shortcut(p, is_valid, self.resolution)
+                    info["method"] = "task-space line"
+                    break
+        if path is None:
+            info["method"] = "planner"
+            problem = PlanningProblem(
+                start=q_post,
+                goals=[q_drop],
+                lower=panda.LOWER,
+                upper=panda.UPPER,
+                is_valid=is_valid,
+                time_limit=max(self.time_limit, 0.5),
+                resolution=self.resolution,
+            )
+            result = self.planner.plan(problem, rng)
+            if result.path is None:
+                info["reason"] = "planner found no upright path"
+                return None, info
+            path = shortcut(result.path, is_valid, self.resolution)
+        info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
+        return time_parameterize(path, self.speed_scale), info
+
+    def _descend(self, q: np.ndarray, z_target: float, is_valid, step: float = 0.04) -> np.ndarray:
+        """(k, 7) joints moving the hand straight down (or up) from ``q`` in ``step`` steps
+        to ``z_target``, or as far as IK and ``is_valid`` allow (k >= 1, q first)."""
+        T = panda.fk(q, self.T_world_base)
+        out = [np.asarray(q, dtype=float)]
+        z = T[2, 3]
+        sign = 1.0 if z_target > z else -1.0
+        while sign * (z_target - z) > 1e-9:
+            z = min(z_target, z + step) if sign > 0 else max(z_target, z - step)
+            T[2, 3] = z
+            qn = panda.ik(T, out[-1], self.T_world_base, max_iterations=60)
+            if qn is None or not is_valid(qn) or np.max(np.abs(qn - out[-1])) > 0.5:
+                break
+            if not path_valid(np.array([out[-1], qn]), is_valid, self.resolution):
+                break
+            out.append(qn)
+        return np.array(out)
+
+    def _task_space_line(
+        self, q_from: np.ndarray, Tb: np.ndarray, is_valid, steps: int = 16
+    ) -> np.ndarray | None:
+        """Joints along the hand's straight line from ``q_from`` to pose ``Tb``, turning
+        about the vertical only (upright by construction), each step by IK from the last."""
+        Ta = panda.fk(q_from, self.T_world_base)
+        Rd = Tb[:3, :3] @ Ta[:3, :3].T
+        yaw = float(np.arctan2(Rd[1, 0], Rd[0, 0]))
+        path = [np.asarray(q_from, dtype=float)]
+        for k in range(1, steps + 1):
+            u = k / steps
+            T = np.eye(4)
+            T[:3, :3] = rot_z(yaw * u) @ Ta[:3, :3]
+            T[:3, 3] = Ta[:3, 3] + (Tb[:3, 3] - Ta[:3, 3]) * u
+            # lift a little in the middle: clear the rim of the bin
+            T[2, 3] += 0.08 * np.sin(np.pi * u)
+            q = panda.ik(T, path[-1], self.T_world_base, max_iterations=80)
+            if q is None or np.max(np.abs(q - path[-1])) > 0.5:
+                return None
+            path.append(q)
+        p = np.array(path)
+        return p if path_valid(p, is_valid, self.resolution) else None
+
+    def _drop_config(self, T0, turn, q_post, is_valid, drop) -> np.ndarray | None:
+        """Joints with the hand above the bin, upright; the hand's yaw is free (the
+        constraint keeps the object's vertical), tried nearest the base's turn first."""
+        for extra in (0.0, 0.5, -0.5, 1.0, -1.0, 1.6, -1.6, np.pi):
+            T = np.eye(4)
+            T[:3, :3] = rot_z(turn + extra) @ T0[:3, :3]
+            T[:3, 3] = drop
+            turned = np.asarray(q_post, dtype=float).copy()
+            turned[0] = np.clip(turned[0] + turn, panda.LOWER[0], panda.UPPER[0])
+            for seed in (turned, q_post, self.q_wait):
+                q = panda.ik(T, seed, self.T_world_base, max_iterations=100)
+                if q is not None and is_valid(q):
+                    return q
+        return None
+
+    def retreat(self, q: np.ndarray, distance: float, up: float = 0.0) -> TimedTrajectory | None:
+        """The hand back along its (horizontal) approach by ``distance``, then ``up``; or None."""
+        q = np.asarray(q, dtype=float)
+        T = panda.fk(q, self.T_world_base)
+        # back out horizontally: a tilted approach would lift a drip pan or a handle
+        # resting on the open fingers, and the object with it
+        back = T[:3, 2].copy()
+        back[2] = 0.0
+        n = float(np.linalg.norm(back))
+        if n > 1e-6:
+            T[:3, 3] -= distance * back / n
+        path = [q]
+        q_back = panda.ik(T, q, self.T_world_base)
+        if q_back is not None:
+            path.append(q_back)
+        if up > 0:
+            T[2, 3] += up
+            q_up = panda.ik(T, path[-1], self.T_world_base)
+            if q_up is not None:
+                path.append(q_up)
+        p = np.array(path)
+        col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
+        if len(p) < 2 or not path_valid(p, col, self.resolution):
+            return None
+        return time_parameterize(p, self.speed_scale)
+
+    def plan_return(
+        self, q_from: np.ndarray, rng: np.random.Generator
+    ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
+        """A trajectory back to the waiting configuration."""
+        t0 = time.perf_counter()
+        q_from = np.asarray(q_from, dtype=float)
+        # from above the bin: its walls, not the solid stand-in, are the obstacle
+        col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
+        T_up = panda.fk(q_from, self.T_world_base)
+        T_up[2, 3] = max(T_up[2, 3], self.T_world_base[2, 3] + 0.35)
+        q_up = panda.ik(T_up, q_from, self.T_world_base)
+        if path_valid(np.array([q_from, self.q_wait]), col, self.resolution):
+            path = np.array([q_from, self.q_wait])
+        elif q_up is not None and path_valid(
+            np.array([q_from, q_up, self.q_wait]), col, self.resolution
+        ):
+            path = np.array([q_from, q_up, self.q_wait])
+        else:
+            problem = PlanningProblem(
+                start=q_from,
+                goals=[self.q_wait],
+                lower=panda.LOWER,
+                upper=panda.UPPER,
+                is_valid=col,
+                time_limit=max(self.time_limit, 0.5),
+                resolution=self.resolution,
+            )
+            result = self.planner.plan(problem, rng)
+            if result.path is None:
+                return None, {"reason": "no return path"}
+            path = shortcut(result.path, col, self.resolution)
+        return time_parameterize(path, self.speed_scale), {
+            "planning_ms": 1e3 * (time.perf_counter() - t0)
+        }
