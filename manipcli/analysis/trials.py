@@ -146,6 +146,10 @@ class TrialKind(Kind):
         "target_success",
         "belt_speed",
     )
+    #: the config section a condition may also be read from (``"tactile."``): a run's
+    #: config holds every command's settings, so a condition read from anywhere in it
+    #: would label a collect run with the tactile strategy; empty: options, summary only
+    config_section: str = ""
     #: config prefixes that never define a condition (replicates differ only in these)
     ignored_config: tuple[str, ...] = ("seed", "runs.", "executor.", "library.", "analyse.")
     #: a trial field is a timing when its name ends with one of these (value: unit)
@@ -210,6 +214,16 @@ class TrialKind(Kind):
                 out.append(key)
         return out
 
+    def _run_condition(self, params: dict[str, Any], key: str) -> tuple[bool, Any]:
+        """A condition from the run: an option or summary value (plain names), else a config
+        value in the kind's own ``config_section``."""
+        if key in params:
+            return True, params[key]
+        if self.config_section:
+            own = {k: v for k, v in params.items() if k.startswith(self.config_section)}
+            return _lookup(own, key)
+        return False, None
+
     def group(self, runs: list[LoadedRun], options: Options) -> tuple[list[Group], dict, list]:
         """Groups of trials, the keys common to all of them, and the grouping keys."""
         candidates = (
@@ -226,7 +240,7 @@ class TrialKind(Kind):
                 found, name = _resolve(fields, key)
                 if found:
                     in_trial[key] = name
-                found, value = _lookup(lr.params, key)
+                found, value = self._run_condition(lr.params, key)
                 if found:
                     in_run[key] = value
             for flat in flats:
