@@ -118,7 +118,7 @@ def tactile_run(
     rng = np.random.default_rng(seed)
     config = {
         "seed": seed,
-        "tactile": {"grid": "9x9x5", "target_success": target},
+        "tactile": {"grid": "9x9x5", "simulate": {"target_success": target}},
         "runs": {"dir": "runs"},
     }
     w = writer(

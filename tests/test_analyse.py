@@ -60,7 +60,7 @@ def test_strategies_compared_with_actions_timings_failures_and_beliefs(tmp_path)
     tactile_run(runs, "rrg-goal", [True] * 11 + [False] * 1, seed=2)
     tactile_run(runs, "rrg-goal", [True] * 6, seed=3)
     (section,) = analyse(load_runs([str(runs)]), Options(confidence=0.9))
-    assert section.kind == "generic"
+    assert section.kind == "simulate-tactile"
     data = section.data
     assert data["keys"] == ["strategy"]
     assert data["common"] == {"object": "drill", "uncertainty": "high", "target_success": 0.9}
@@ -80,12 +80,12 @@ def test_strategies_compared_with_actions_timings_failures_and_beliefs(tmp_path)
     assert rg["timings"]["selection_ms"]["n"] == n_selections
     names = {f.name for f in section.figures}
     assert {
-        "generic-success",
-        "generic-success-vs-actions",
-        "generic-failures",
-        "generic-timings",
+        "simulate-tactile-success",
+        "simulate-tactile-success-vs-actions",
+        "simulate-tactile-failures",
+        "simulate-tactile-timings",
     } <= names
-    assert any(n.startswith("generic-belief-trial-") for n in names)
+    assert any(n.startswith("simulate-tactile-belief-trial-") for n in names)
     # by default the first trial whose belief changed: open-loop trials have one snapshot
     run_name, trial, snaps = plots.belief_snapshots(section.runs, None)
     assert len(snaps) > 1 and "open-loop" not in str(
@@ -98,7 +98,7 @@ def test_belief_snapshots_of_a_chosen_trial(tmp_path):
     sections = analyse(load_runs([str(tmp_path / "runs")]), Options(trial=2))
     written = write_outputs(sections, plots_dir=tmp_path / "plots")
     belief = [p for p in written["figures"] if "belief" in Path(p).name]
-    assert [Path(p).name for p in belief] == ["generic-belief-trial-2.png"]
+    assert [Path(p).name for p in belief] == ["simulate-tactile-belief-trial-2.png"]
     assert Path(belief[0]).read_bytes().startswith(PNG)
     _, trial, snaps = plots.belief_snapshots(sections[0].runs, 2)
     steps = sections[0].runs[0].trials[2]["n_actions"]
@@ -121,7 +121,7 @@ def test_json_is_one_object_on_stdout(manip, tmp_path):
     r = manip("analyse", "runs", "--json", cwd=tmp_path)
     assert r.returncode == 0, r
     out = json.loads(r.stdout)
-    (group,) = out["kinds"]["generic"]["groups"]
+    (group,) = out["kinds"]["simulate-conveyor"]["groups"]
     assert group["successes"] == 2 and group["failures"] == {"no plan in time": 1}
     assert set(group["timings"]) == {"perception_ms", "planning_ms"}
 
