@@ -28,36 +28,15 @@ there with ``manipcli.sim.tasks.transfer``.
 from __future__ import annotations
 
 import functools
-import importlib
 from typing import Any
 
 import numpy as np
 
+from manipcli import plugins
 from manipcli.config import SimConfig
 from manipcli.executors.trials import Trial
 from manipcli.postgrasp.collect import ObjectAxis, in_hand_state, perturb
 from manipcli.transforms import inv, rot_x, rot_z
-
-
-def load_class(kind: str, name: str, target: str | None) -> type:
-    """A plugin class by entry-point name, or by ``module:qualname`` in a bare worker."""
-    from manipcli import plugins
-    from manipcli.errors import BadInput
-
-    try:
-        return plugins.plugin_class(kind, name)
-    except BadInput:
-        if not target:
-            raise
-        module, _, qualname = target.partition(":")
-        obj: Any = importlib.import_module(module)
-        for part in qualname.split("."):
-            obj = getattr(obj, part)
-        return obj
-
-
-def class_target(cls: type) -> str:
-    return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def collect_payload(
@@ -96,7 +75,7 @@ def collect_payload(
             "radius": axis.radius,
         },
         "hand": hand_cls.name,
-        "hand_target": class_target(hand_cls),
+        "hand_target": plugins.target_of(hand_cls),
         "hand_config": dict(hand_config),
         "sim": sim_used.model_dump(mode="json"),
         "settle": {"timestep": collect.settle_timestep, "iterations": collect.settle_iterations},
@@ -109,7 +88,7 @@ def collect_payload(
         out.update(
             {
                 "task": task_cls.name,
-                "task_target": class_target(task_cls),
+                "task_target": plugins.target_of(task_cls),
                 "task_config": dict(task_config or {}),
                 "perturb": list(perturb) if perturb is not None else None,
                 "sensing_model": sensing_model,
@@ -120,7 +99,7 @@ def collect_payload(
 
 
 def _hand(payload: dict, rng: np.random.Generator) -> Any:
-    cls = load_class("hands", payload["hand"], payload.get("hand_target"))
+    cls = plugins.class_for("hands", payload["hand"], payload.get("hand_target"))
     config = cls.Config.model_validate(payload["hand_config"])
     try:
         return cls(config, rng=rng)
@@ -308,7 +287,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
     payload = trial.payload
     axis = _axis(payload)
     hand = _hand(payload, rng)
-    task_cls = load_class("tasks", payload["task"], payload.get("task_target"))
+    task_cls = plugins.class_for("tasks", payload["task"], payload.get("task_target"))
     task = task_cls(task_cls.Config.model_validate(payload["task_config"]))
     policy = payload["policy"]
     out: dict[str, Any] = {
