@@ -42,15 +42,14 @@ first contact, then holding its position) steps the world and lives in
 from __future__ import annotations
 
 import hashlib
-import tempfile
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from manipcli.atomic import write_text
 from manipcli.extension_points import Hand, HandState
+from manipcli.hand_urdf import box_inertial, box_link, cached_urdf, joint, shape
 from manipcli.tactile.observation import SensorSpec
 from manipcli.transforms import rot_x, rot_z
 
@@ -135,42 +134,7 @@ def _T(R: np.ndarray | None = None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
 # ---------------------------------------------------------------- URDF from primitives
 
 
-def _inertial(mass: float, size: tuple[float, float, float], xyz: tuple) -> str:
-    sx, sy, sz = size
-    ixx, iyy, izz = (mass / 12 * (b * b + c * c) for b, c in ((sy, sz), (sx, sz), (sx, sy)))
-    return (
-        f'<inertial><origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}"/><mass value="{mass}"/>'
-        f'<inertia ixx="{ixx:.3e}" ixy="0" ixz="0" iyy="{iyy:.3e}" iyz="0" izz="{izz:.3e}"/>'
-        "</inertial>"
-    )
-
-
-def _geometry(shape: str, xyz: tuple, rgba: str) -> str:
-    origin = f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}"/>'
-    return (
-        f'<visual>{origin}<geometry>{shape}</geometry><material name="m"><color rgba="{rgba}"/>'
-        f"</material></visual><collision>{origin}<geometry>{shape}</geometry></collision>"
-    )
-
-
-def _box_link(name: str, mass: float, size: tuple[float, float, float], rgba: str) -> str:
-    xyz = (0.0, 0.0, size[2] / 2)
-    box = f'<box size="{size[0]} {size[1]} {size[2]}"/>'
-    return f'<link name="{name}">{_inertial(mass, size, xyz)}{_geometry(box, xyz, rgba)}</link>'
-
-
-def _joint(name, kind, parent, child, xyz, rpy=(0.0, 0.0, 0.0), axis=None, upper=0.0) -> str:
-    out = (
-        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-        f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
-    )
-    if axis is not None:
-        out += (
-            f'<axis xyz="{axis[0]} {axis[1]} {axis[2]}"/>'
-            f'<limit lower="0" upper="{upper:.6f}" effort="10" velocity="10"/>'
-            '<dynamics damping="0.01" friction="0"/>'
-        )
-    return out + "</joint>"
+_LIGHT = "0.8 0.8 0.8 1"
 
 
 def urdf_text() -> str:
@@ -178,32 +142,38 @@ def urdf_text() -> str:
     h = PALM_HEIGHT
     size = (2 * PALM_RADIUS, 2 * PALM_RADIUS, h)
     palm = (
-        f'<link name="palm">{_inertial(_PALM_MASS, size, (0, 0, -h / 2))}'
-        + _geometry(
-            f'<cylinder radius="{PALM_RADIUS}" length="{h}"/>', (0, 0, -h / 2), "0.3 0.3 0.3 1"
-        )
+        f'<link name="palm">{box_inertial(_PALM_MASS, size, (0, 0, -h / 2))}'
+        + shape(f'<cylinder radius="{PALM_RADIUS}" length="{h}"/>', (0, 0, -h / 2), "0.3 0.3 0.3 1")
         + "</link>"
     )
     parts = ['<?xml version="1.0"?><robot name="barrett">', palm]
     for i, f in enumerate(FINGERS):
         base = f"{f}_base"
         parts.append(
-            f'<link name="{base}">{_inertial(_BASE_MASS, (0.01, 0.01, 0.01), (0, 0, 0))}</link>'
+            f'<link name="{base}">{box_inertial(_BASE_MASS, (0.01, 0.01, 0.01), (0, 0, 0))}</link>'
         )
         x, y = SPREAD_AXES[i]
         rpy = (0.0, 0.0, BASE_YAW[i])
         if SPREAD_SIGN[i] == 0.0:
-            parts.append(_joint(f"{f}_base", "fixed", "palm", base, (x, y, 0.0), rpy))
+            parts.append(joint(f"{f}_base", "fixed", "palm", base, (x, y, 0.0), rpy))
         else:
             name = "spread" if f == "f1" else f"{f}_spread"
             axis = (0.0, 0.0, SPREAD_SIGN[i])
-            parts.append(_joint(name, "revolute", "palm", base, (x, y, 0.0), rpy, axis, SPREAD_MAX))
+            parts.append(
+                joint(name, "revolute", "palm", base, (x, y, 0.0), rpy, axis=axis, upper=SPREAD_MAX)
+            )
         prox_size = (FINGER_WIDTH, PROX_THICKNESS, PROX_LENGTH)
         dist_size = (FINGER_WIDTH, DIST_THICKNESS, DIST_LENGTH)
-        parts.append(_box_link(f"{f}_proximal", _PROX_MASS, prox_size, "0.8 0.8 0.8 1"))
-        parts.append(_box_link(f"{f}_distal", _DIST_MASS, dist_size, "0.6 0.6 0.7 1"))
         parts.append(
-            _joint(
+            box_link(
+                f"{f}_proximal", _PROX_MASS, prox_size, (0, 0, PROX_LENGTH / 2), "0.8 0.8 0.8 1"
+            )
+        )
+        parts.append(
+            box_link(f"{f}_distal", _DIST_MASS, dist_size, (0, 0, DIST_LENGTH / 2), "0.6 0.6 0.7 1")
+        )
+        parts.append(
+            joint(
                 f"{f}_prox",
                 "revolute",
                 base,
@@ -214,7 +184,7 @@ def urdf_text() -> str:
             )
         )
         parts.append(
-            _joint(
+            joint(
                 f"{f}_dist",
                 "revolute",
                 f"{f}_proximal",
@@ -230,12 +200,7 @@ def urdf_text() -> str:
 
 def urdf_path() -> Path:
     """The generated URDF, written atomically once per content into the temp folder."""
-    text = urdf_text()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    path = Path(tempfile.gettempdir()) / "manip-hands" / f"barrett-{digest}.urdf"
-    if not path.exists():
-        write_text(path, text)
-    return path
+    return cached_urdf("barrett", urdf_text())
 
 
 # ---------------------------------------------------------------- config

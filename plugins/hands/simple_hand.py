@@ -39,15 +39,14 @@ Base: a dynamic body held by a fixed constraint (at most ``drive_force`` N) whos
 from __future__ import annotations
 
 import hashlib
-import tempfile
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from manipcli.atomic import write_text
 from manipcli.extension_points import Hand, HandState
+from manipcli.hand_urdf import box_link, cached_urdf, joint
 
 # ---------------------------------------------------------------- geometry (m, rad)
 
@@ -83,67 +82,38 @@ def bend_gap(open_angle: float) -> float:
 # ---------------------------------------------------------------- URDF from primitives
 
 
-def _inertial(mass: float, size: tuple[float, float, float], xyz: tuple) -> str:
-    sx, sy, sz = size
-    ixx, iyy, izz = (mass / 12 * (b * b + c * c) for b, c in ((sy, sz), (sx, sz), (sx, sy)))
-    return (
-        f'<inertial><origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}"/><mass value="{mass}"/>'
-        f'<inertia ixx="{ixx:.3e}" ixy="0" ixz="0" iyy="{iyy:.3e}" iyz="0" izz="{izz:.3e}"/>'
-        "</inertial>"
-    )
-
-
-def _box_link(name: str, mass: float, size: tuple[float, float, float], z: float) -> str:
-    xyz = (0.0, 0.0, z)
-    origin = f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}"/>'
-    box = f'<geometry><box size="{size[0]} {size[1]} {size[2]}"/></geometry>'
-    return (
-        f'<link name="{name}">{_inertial(mass, size, xyz)}'
-        f'<visual>{origin}{box}<material name="m"><color rgba="0.7 0.7 0.75 1"/></material>'
-        f"</visual><collision>{origin}{box}</collision></link>"
-    )
-
-
-def _joint(name, kind, parent, child, xyz, rpy=(0.0, 0.0, 0.0), lower=0.0, upper=0.0) -> str:
-    out = (
-        f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-        f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
-    )
-    if kind == "revolute":
-        # axis -x: positive flexion swings the link's +z towards its inner side (+y)
-        out += (
-            '<axis xyz="-1 0 0"/>'
-            f'<limit lower="{lower:.6f}" upper="{upper:.6f}" effort="10" velocity="20"/>'
-            '<dynamics damping="0.01" friction="0"/>'
-        )
-    return out + "</joint>"
+_GREY = "0.7 0.7 0.75 1"
+#: axis -x: positive flexion swings the link's +z towards its inner side (+y)
+_FLEX = (-1.0, 0.0, 0.0)
 
 
 def urdf_text() -> str:
     """The hand's URDF (generated from the constants of this module)."""
     parts = ['<?xml version="1.0"?><robot name="simple_hand">']
-    parts.append(_box_link("palm", _PALM_MASS, PALM_SIZE, -PALM_SIZE[2] / 2))
+    parts.append(box_link("palm", _PALM_MASS, PALM_SIZE, (0, 0, -PALM_SIZE[2] / 2), _GREY))
     for i, f in enumerate(FINGERS):
         w = FINGER_WIDTHS[i]
         x, y = KNUCKLES[i]
         prox = (w, FINGER_THICKNESS, PROX_LENGTH)
         dist = (w, FINGER_THICKNESS, DIST_LENGTH)
-        parts.append(_box_link(f"{f}_proximal", _PROX_MASS, prox, PROX_LENGTH / 2))
-        parts.append(_box_link(f"{f}_distal", _DIST_MASS, dist, DIST_LENGTH / 2))
+        parts.append(box_link(f"{f}_proximal", _PROX_MASS, prox, (0, 0, PROX_LENGTH / 2), _GREY))
+        parts.append(box_link(f"{f}_distal", _DIST_MASS, dist, (0, 0, DIST_LENGTH / 2), _GREY))
         parts.append(
-            _joint(
+            joint(
                 f"{f}_prox",
                 "revolute",
                 "palm",
                 f"{f}_proximal",
                 (x, y, 0.0),
                 (0.0, 0.0, BASE_YAW[i]),
-                PROX_MIN,
-                PROX_MAX,
+                axis=_FLEX,
+                lower=PROX_MIN,
+                upper=PROX_MAX,
+                velocity=20.0,
             )
         )
         parts.append(
-            _joint(
+            joint(
                 f"{f}_bend",
                 "fixed",
                 f"{f}_proximal",
@@ -158,12 +128,7 @@ def urdf_text() -> str:
 
 def urdf_path() -> Path:
     """The generated URDF, written atomically once per content into the temp folder."""
-    text = urdf_text()
-    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    path = Path(tempfile.gettempdir()) / "manip-hands" / f"simple-hand-{digest}.urdf"
-    if not path.exists():
-        write_text(path, text)
-    return path
+    return cached_urdf("simple-hand", urdf_text())
 
 
 # ---------------------------------------------------------------- config
