@@ -181,3 +181,45 @@ def test_interrupted_run_keeps_finished_trials(tmp_path, manip, peg):
     run = read_run(path)
     assert run.exit_status == 130 and 2 <= len(run.trials) < 60
     assert not (tmp_path / "grasps").exists()  # the database is written only on success
+
+
+def test_goal_region_auto_measures_the_pose_error_a_grasp_tolerates(manip, tmp_path, peg):
+    from manipcli.grasps.database import load_database
+
+    top = "0 0 0.15 3.14159 0 0"  # from above, the fingers across the peg's top 2.4 cm
+    r = manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", top, "--verify", "--json")
+    assert r.returncode == 0 and r.json()["kept"], r
+    r = manip("record-grasp", peg, "--hand", "parallel-jaw", "--goal-region", "auto", "--json")
+    assert r.returncode == 0, r
+    out = r.json()
+    region, box = out["goal_region"], out["measured"]["g0"]["box"]
+    assert min(box) > 0 and out["grasp"] == "g0"
+    got = (region["x"], region["y"], region["theta"])
+    assert got == pytest.approx(tuple(0.8 * b for b in box))  # the margin inside the box
+    # the database now carries it
+    g = load_database(tmp_path / "grasps" / "peg.toml").for_hand("parallel-jaw")[0]
+    assert (g.goal_region.x, g.goal_region.y, g.goal_region.theta) == pytest.approx(got)
+    # the evidence is in the run: the last eight verifications are the box's corners and held;
+    # no single-axis error within the box failed; and the search found where holding stops
+    trials = read_run(tmp_path / out["run"]).trials
+    corners = {tuple(round(abs(v), 9) for v in t["error"]) for t in trials[-8:]}
+    assert corners == {tuple(round(b, 9) for b in box)} and all(t["kept"] for t in trials[-8:])
+    for t in trials:
+        axes = [a for a, v in enumerate(t["error"]) if v != 0]
+        if len(axes) == 1 and abs(t["error"][axes[0]]) <= box[axes[0]] + 1e-9:
+            assert t["kept"], t
+    assert any(not t["kept"] for t in trials)
+
+
+def test_goal_region_bad_input(manip, tmp_path, peg):
+    hand = ["--hand", "parallel-jaw"]
+    assert_bad_input(
+        manip("record-grasp", peg, *hand, "--goal-region", "0,0.01,0.1"), "half-widths"
+    )
+    assert_bad_input(manip("record-grasp", peg, *hand, "--goal-region", "0.01,0.01,0"), "θ")
+    assert_bad_input(
+        manip("record-grasp", peg, *hand, "--goal-region", "auto", "--sample", "3"), "combined"
+    )
+    assert_bad_input(
+        manip("record-grasp", peg, *hand, "--goal-region", "auto"), "no verified grasp"
+    )

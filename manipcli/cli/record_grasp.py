@@ -81,9 +81,9 @@ def _parse_region(text: str):
         v = [float(t) for t in text.split(",")]
     except ValueError:
         v = []
-    if len(v) != 3 or not all(math.isfinite(x) and x >= 0 for x in v):
+    if len(v) != 3 or not all(math.isfinite(x) for x in v) or min(v[:2]) <= 0 or v[2] < 0:
         raise BadInput(
-            f"--goal-region '{text}' is not 'auto' or three half-widths x,y,θ >= 0 (m, m, rad)",
+            f"--goal-region '{text}' is not 'auto' or half-widths x,y > 0, θ >= 0 (m, m, rad)",
             "write e.g. --goal-region auto or --goal-region 0.02,0.02,0.3",
         )
     return v
@@ -181,9 +181,25 @@ def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
         regions, index = {}, 0
         for g in mine:
             tolerance, index = _measure_region(inv, model, hand_obj, g, period, index)
-            regions[g.name] = tolerance.region
             measured[g.name] = tolerance.summary()
-        best = max(mine, key=lambda g: _region_size(regions[g.name], period))
+            r = tolerance.region
+            if min(r.x, r.y, r.theta) > 0:  # a grasp that tolerates no error keeps its region
+                regions[g.name] = r
+            else:
+                inv.warn(f"grasp {g.name} held at no tried pose error; its goal region is kept")
+        if not regions:
+            from manipcli.errors import BadInput
+
+            raise BadInput(
+                f"no verified grasp of '{model.name}' for '{hand_obj.name}' held at any tried "
+                "pose error; the database is unchanged",
+                f"record more grasps with `manip record-grasp {model.name} --hand "
+                f"{hand_obj.name} --sample 20 --verify`, then measure again",
+            )
+        best = max(
+            (g for g in mine if g.name in regions),
+            key=lambda g: _region_size(regions[g.name], period),
+        )
         updated = [
             dataclasses.replace(g, goal_region=regions[g.name]) if g.name in regions else g
             for g in db.grasps
@@ -193,6 +209,13 @@ def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
         chosen = best.name
     else:
         x, y, theta = _parse_region(text)
+        if period > 0 and theta <= 0:
+            from manipcli.errors import BadInput
+
+            raise BadInput(
+                f"--goal-region θ must be > 0 for '{model.name}' (only a C∞ object ignores yaw)",
+                "give its yaw tolerance, e.g. --goal-region 0.02,0.02,0.3",
+            )
         region = GoalRegion(
             x=x, y=y, theta=theta if period > 0 else 3.141592653589793, theta_period=period
         )

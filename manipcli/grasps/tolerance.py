@@ -69,7 +69,7 @@ def measure_tolerance(
     max_half: Sequence[float] = MAX_HALF,
     steps: int = 6,
     shrink: float = 0.8,
-    rounds: int = 3,
+    rounds: int = 8,
     margin: float = 0.8,
 ) -> Tolerance:
     """The goal region of one grasp; ``run(errors)`` verifies the grasp at each error.
