@@ -78,6 +78,38 @@ def guarded_move(
     return False
 
 
+def lower_onto(
+    world: Any,
+    hand: Any,
+    state: Any,
+    scene: dict,
+    p: np.ndarray,
+    location: Any,
+    surface: float,
+    clearance: float,
+    below: float,
+    *,
+    speed: float,
+    force: float,
+) -> bool:
+    """Carry the object (axis as p says) over ``location`` (x, y), its lowest possible end
+    ``clearance`` above the ``surface`` height, then lower it, force-guarded, until it is
+    ``below`` under the surface at most; whether the guard tripped (``guarded_move``)."""
+    r = reach(scene)
+    x, y = location
+    transfer(world, hand, state, scene, p, (x, y, surface + r + clearance))
+    return guarded_move(
+        world,
+        hand,
+        state,
+        scene,
+        np.array([0.0, 0.0, -(clearance + r + below)]),
+        speed=speed,
+        force=force,
+        fixtures=scene["fixtures"],
+    )
+
+
 def release(
     world: Any,
     hand: Any,

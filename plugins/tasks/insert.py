@@ -61,23 +61,21 @@ class InsertTask(Task):
     def execute(
         self, world: Any, hand: Any, hand_state: Any, scene: dict[str, Any], p: np.ndarray
     ) -> None:
-        from manipcli.sim import tasks
-        from manipcli.sim.tasks import guarded_move, transfer
+        from manipcli.sim.tasks import lower_onto
 
         c = self.config
-        reach = tasks.reach(scene)
-        x, y = c.location
-        transfer(world, hand, hand_state, scene, p, (x, y, c.block_height + reach + c.clearance))
-        travel = c.clearance + reach + c.hole_depth
-        scene["touched"] = guarded_move(
+        scene["touched"] = lower_onto(
             world,
             hand,
             hand_state,
             scene,
-            np.array([0.0, 0.0, -travel]),
+            p,
+            c.location,
+            c.block_height,
+            c.clearance,
+            c.hole_depth,
             speed=c.speed,
             force=c.guard_force,
-            fixtures=scene["fixtures"],
         )
         world.step(world.steps_for(0.05))
 

@@ -60,25 +60,22 @@ class PlaceTask(Task):
     def execute(
         self, world: Any, hand: Any, hand_state: Any, scene: dict[str, Any], p: np.ndarray
     ) -> None:
-        from manipcli.sim import tasks
-        from manipcli.sim.tasks import guarded_move, release, transfer
+        from manipcli.sim.tasks import lower_onto, release
 
         c = self.config
-        reach = tasks.reach(scene)
-        x, y = c.location
-        transfer(world, hand, hand_state, scene, p, (x, y, c.platform_height + reach + c.clearance))
-        travel = c.clearance + reach + 0.02
-        touched = guarded_move(
+        scene["touched"] = lower_onto(
             world,
             hand,
             hand_state,
             scene,
-            np.array([0.0, 0.0, -travel]),
+            p,
+            c.location,
+            c.platform_height,
+            c.clearance,
+            0.02,
             speed=c.speed,
             force=c.guard_force,
-            fixtures=scene["fixtures"],
         )
-        scene["touched"] = touched
         release(world, hand, hand_state, scene, retract=c.retract, wait=c.wait)
 
     def succeeded(self, world: Any, scene: dict[str, Any]) -> bool:
