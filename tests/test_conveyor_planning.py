@@ -13,6 +13,7 @@ from manipcli.conveyor.grasping import predict_arrival
 from manipcli.conveyor.layout import ConveyorLayout
 from manipcli.conveyor.pipeline import ArmPlanner
 from manipcli.conveyor.planning import DEFAULT_RESOLUTION, densify, path_valid, shortcut
+from manipcli.extension_points import PlanningProblem
 from manipcli.grasps.database import load_database
 from manipcli.objects.model import load_model
 from manipcli.testing import check_planner
@@ -119,3 +120,30 @@ def test_planner_solves_a_panda_pregrasp_query(cls):
     d = plan.tuple.T_grasp[:3, 3] - plan.tuple.T_pregrasp[:3, 3]
     assert d[0] > 0  # the hand moves against the belt's motion (−x) or across it
     assert plan.d_pregrasp > 0 and 0 < plan.d_grasp < plan.traj_g.duration
+
+
+def test_ompl_plan_depends_on_the_callers_generator_not_on_earlier_plans():
+    """A worker process plans for whichever trials it is given: a trial's plan must be the
+    same whether the process planned for other trials before it or not (OMPL's generator
+    is process-wide; the plugin re-seeds it from the trial's generator on every call)."""
+
+    def is_valid(q):  # a wall at x in [0.4, 0.6] for y < 0.8
+        return not (0.4 <= q[0] <= 0.6 and q[1] < 0.8)
+
+    problem = PlanningProblem(
+        np.array([0.1, 0.1]),
+        [np.array([0.9, 0.1])],
+        np.zeros(2),
+        np.ones(2),
+        is_valid,
+        time_limit=5.0,
+    )
+    planner = OmplPlanner()
+    first = planner.plan(problem, np.random.default_rng(3)).path
+    for seed in (4, 5):  # other trials' plans in the same process
+        other = planner.plan(problem, np.random.default_rng(seed)).path
+    again = planner.plan(problem, np.random.default_rng(3)).path
+    assert first is not None and again is not None
+    assert first.shape == again.shape and np.array_equal(first, again)
+    # and the generator matters: a sampling planner's path is not the same for every seed
+    assert not (other.shape == first.shape and np.array_equal(other, first))

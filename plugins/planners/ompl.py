@@ -7,9 +7,14 @@ as in the paper, so every planner is post-processed the same way; set
 ``simplify = true`` to run OMPL's own ``reduceVertices`` + ``smoothBSpline`` as well.
 
 Randomness. The Python binding of OMPL exposes no hook for the state sampler, so OMPL
-draws from its own generator: it is seeded once per process from the first ``rng``
-given (OMPL refuses later re-seeding), and answers are reproducible per process, not
-across worker counts. The ``arastar`` planner is deterministic.
+draws from its own process-wide generator. Every ``plan`` call re-seeds it from the
+``rng`` it is given (``ou.RNG.setSeed`` before the space, samplers and planner are made:
+each takes its seed from that generator when it is created), so a plan depends on the
+problem and the caller's generator only, not on what the process planned before: the
+same trial gives the same plan on any number of workers. (OMPL logs "changing seed now
+will not lead to deterministic sampling" on every re-seed after the first; that is true
+of RNG instances already made, none of which a new plan uses, so the message is
+silenced.) The ``arastar`` planner draws nothing.
 """
 
 from __future__ import annotations
@@ -39,7 +44,18 @@ ALGORITHMS = (
     "AORRTC",
 )
 
-_SEEDED = False
+
+
+def _seed(rng: np.random.Generator) -> None:
+    """Re-seed OMPL's seed generator from ``rng`` (see the module docstring)."""
+    from ompl import util as ou
+
+    seed = int(rng.integers(1, 2**31 - 1))
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)  # the re-seeding warning (module docstring)
+    try:
+        ou.RNG.setSeed(seed)
+    finally:
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
 
 
 def _motion_validator_class():
@@ -101,18 +117,13 @@ class OmplPlanner(Planner):
             raise unknown("OMPL planner", self.config.algorithm, list(ALGORITHMS))
 
     def plan(self, problem: PlanningProblem, rng: np.random.Generator) -> PlanResult:
-        global _SEEDED
         from ompl import base as ob
         from ompl import geometric as og
-        from ompl import util as ou
 
         from manipcli.conveyor.planning import densify
 
         t0 = time.perf_counter()
-        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
-        if not _SEEDED:
-            ou.RNG.setSeed(int(rng.integers(1, 2**31 - 1)))
-            _SEEDED = True
+        _seed(rng)
         start = np.asarray(problem.start, dtype=float)
         n = len(start)
         goals = [(k, np.asarray(g, dtype=float)) for k, g in enumerate(problem.goals)]
