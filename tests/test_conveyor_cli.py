@@ -61,6 +61,20 @@ def test_short_dynamic_run_picks_from_the_moving_belt(manip, tmp_path):
     assert counts.get("/conveyor/cloud", 0) >= 1
     assert counts.get("/conveyor/tracks", 0) >= 3
     assert counts.get("/conveyor/plan", 0) == 1
+    # manip analyse reads the run back with the command's own figures
+    a = manip("analyse", out["run"], "--json")
+    assert a.returncode == 0, a
+    section = a.json()["kinds"]["simulate-conveyor"]
+    (group,) = section["groups"]
+    assert (group["n"], group["successes"]) == (1, out["successes"])
+    (figures,) = section["figures"]
+    for key in ("ci95", "seconds_per_pick", "perception_ms", "planning_ms", "failures"):
+        assert figures[key] == out[key], key
+    (obj,) = section["by_object"]
+    assert obj["object"] == "candlestick"
+    assert obj["localization_error_mm"]["mean"] == pytest.approx(
+        out["localization_error_mm"]["mean"], abs=1e-3
+    )
 
 
 def test_bad_inputs_are_one_line_errors(manip):
