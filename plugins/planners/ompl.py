@@ -45,7 +45,6 @@ ALGORITHMS = (
 )
 
 
-
 def _seed(rng: np.random.Generator) -> None:
     """Re-seed OMPL's seed generator from ``rng`` (see the module docstring)."""
     from ompl import util as ou
