@@ -413,7 +413,8 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         # return to the waiting configuration (part of the cycle time; its planning too)
         w3 = time.perf_counter()
         ret, _ = ap.plan_return(arm.q(world), rng)
-        _hold(scene, arm, arm.q(world), world.time + max(time.perf_counter() - w3, 0.0))
+        charged = max(time.perf_counter() - w3, cfg.planning_latency)  # the latency model too
+        _hold(scene, arm, arm.q(world), world.time + charged)
         rec["returned"] = ret is not None
         if ret is not None:
             _run(scene, arm, ret)
