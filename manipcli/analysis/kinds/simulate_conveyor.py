@@ -65,7 +65,7 @@ class SimulateConveyor(TrialKind):
     # -- grouping: keys that follow from the others become notes ---------------------------
     def group(self, runs, options: Options):
         groups, common, keys = super().group(runs, options)
-        self.follows: dict[str, dict[str, Any]] = {}
+        self.follows: dict[str, list[tuple[Group, Any]]] = {}
         if options.by:
             return groups, common, keys
         for key in reversed(list(keys)):
@@ -78,20 +78,22 @@ class SimulateConveyor(TrialKind):
                     _hashable(g.label[key])
                 )
             if all(len(v) == 1 for v in by_rest.values()):
-                self.follows[key] = {g.name(rest): g.label[key] for g in groups}
+                self.follows[key] = [(g, g.label.pop(key)) for g in groups]
                 keys = rest
-                for g in groups:
-                    del g.label[key]
+        order = {k: i for i, k in enumerate(self.conditions)}
+        self.follows = dict(sorted(self.follows.items(), key=lambda kv: order.get(kv[0], 99)))
+        self.final_keys = keys
         return groups, common, keys
 
     # -- the summary -----------------------------------------------------------------------
     def summarise(self, runs, options: Options) -> Section:
         runs = [_with_success(lr) for lr in runs]
         section = super().summarise(runs, options)
-        for key, values in getattr(self, "follows", {}).items():
+        for key, pairs in getattr(self, "follows", {}).items():
+            named = {g.name(self.final_keys): v for g, v in pairs}
             section.notes.append(
                 f"{key} follows the groups: "
-                + "; ".join(f"{name}: {_fmt_value(v)}" for name, v in values.items())
+                + "; ".join(f"{name}: {_fmt_value(v)}" for name, v in named.items())
             )
         flats = [t for g in section.groups for t in g.trials]
         if not flats or not all("outcome" in t for t in flats):
