@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Reproduce the conveyor paper's experiments (section V) with manip's own commands, and
+# write the report `manip analyse` makes of them as docs/results-conveyor.md (figures in
+# docs/results-conveyor_files/).
+#
+#   bash examples/conveyor/results.sh [PICKS] [WORKERS]   # defaults: 100 picks, 1 worker
+#
+# Four conditions, PICKS picks each, over the whole conveyor object set (the config's
+# conveyor.objects: candlestick, tallbottle, shoe, spritzer, smallbasket, bigbasket,
+# cycled over the picks), all with the run seed 0, so each planner sees the same objects
+# at the same places and yaws (paired comparison):
+#   static  (belt stopped)        × OMPL RRTConnect (planning_time 0.2 s, the default)
+#   static                        × ARA* (planning_time 0.5 s: its first solution takes
+#   dynamic (belt at 0.33 m/s)    × OMPL                            ~100–300 ms here)
+#   dynamic                       × ARA*
+# `manip analyse` then gives success with its 95% interval per mode × planner, seconds
+# per pick, perception and planning timings (tables and histograms), failures by cause,
+# localization error by object, the belt speed estimate and the paper's figures beside.
+#
+# Duration of the full script (400 picks): about 40 minutes on one free core, ~2,300
+# CPU-seconds: ~1.5 s per static pick, ~10 s per dynamic pick (640×480 frames rendered at
+# 15 Hz over an ~8 s cycle), plus ~2 s per command started; WORKERS=2 on two free cores
+# about halves it. Measured from CPU times, the machine being shared: the PICKS=4 smoke
+# run (16 picks and the report) used 81 CPU-s, 8 min of wall time at load 12 on 2 cores.
+# Time is honest (the belt moves while perception and planning think), so a loaded
+# machine lowers dynamic success: keep WORKERS at most the number of free cores.
+#
+# Runs go to runs/conveyor-results/<condition>/ in the repository (OUT=DIR to change it).
+# A condition is rerun from scratch unless RESUME=1 and it finished before (its marker
+# .done-<condition> exists), so the report always pools one run per condition.
+# REPORT=FILE writes the report elsewhere (e.g. for a short check).
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/../.." && pwd)"
+picks="${1:-100}"
+workers="${2:-1}"
+out="${OUT:-$repo/runs/conveyor-results}"
+report="${REPORT:-$repo/docs/results-conveyor.md}"
+mkdir -p "$out"
+cd "$repo"
+
+run() {  # run NAME ARGS...: one condition, skipped if RESUME=1 and its marker exists
+  local name="$1"; shift
+  if [[ "${RESUME:-0}" == 1 && -f "$out/.done-$name" ]]; then return; fi
+  rm -rf "${out:?}/$name" "$out/.done-$name"
+  manip simulate-conveyor "$@" --picks "$picks" --workers "$workers" --seed 0 \
+    --runs-dir "$out/$name" -q
+  touch "$out/.done-$name"
+}
+
+arastar=(--planner arastar --set conveyor.planning_time=0.5)
+run static-ompl --mode static --planner ompl
+run static-arastar --mode static "${arastar[@]}"
+run dynamic-ompl --mode dynamic --belt-speed 0.33 --planner ompl
+run dynamic-arastar --mode dynamic --belt-speed 0.33 "${arastar[@]}"
+
+manip analyse "$out" --report "$report" -q
+echo "wrote $report"
