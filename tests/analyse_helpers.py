@@ -262,3 +262,35 @@ def node_reader() -> Path | None:
         except OSError:  # another session installed it meanwhile
             shutil.rmtree(tmp, ignore_errors=True)
     return target / "read_run.cjs"
+
+
+# -- post-grasp: real predicted runs ---------------------------------------------------------
+
+PREDICTED_TRIALS = 4
+_PREDICTED: dict[str, Path] = {}
+FAST_FITS = ["--set", "fit.gp_optimise=40", "--set", "fit.task_gp_optimise=60"]
+
+
+def predicted_runs(tmp_path_factory) -> Path:
+    """A folder whose ``runs/`` holds real fit-sensing, fit-task and ``collect task
+    --policy predicted`` runs (``PREDICTED_TRIALS`` drop trials; the models are fitted on
+    synthetic collect runs, small and coarse, as in test_postgrasp_sim_predicted)."""
+    if "dir" not in _PREDICTED:
+        from manipcli.postgrasp import synthetic as syn
+
+        work = tmp_path_factory.mktemp("predicted-runs")
+        rng = np.random.default_rng(8)
+        syn.write_run(work / "g.mcap", "collect-grasps", syn.grasp_records(160, rng))
+        syn.write_run(work / "t.mcap", "collect-task", syn.task_records(120, rng, task="drop"))
+        steps = [
+            ["fit-sensing", "g.mcap", "--out", "m/s", "--grid", "21x20", *FAST_FITS],
+            ["fit-task", "t.mcap", "--task", "drop", "--out", "m/t", *FAST_FITS],
+            ["collect", "task", "--task", "drop", "--policy", "predicted",
+             "--sensing-model", "m/s", "--task-model", "m/t",
+             "--trials", str(PREDICTED_TRIALS), "--workers", "1"],
+        ]  # fmt: skip
+        for args in steps:
+            r = cli(*args, "-q", cwd=work, timeout=900)
+            assert r.returncode == 0, (args, r.stderr)
+        _PREDICTED["dir"] = work
+    return _PREDICTED["dir"]

@@ -294,3 +294,73 @@ def belief_snapshots_figure(runs: list, options, stem: str):
         draw,
         size=(max(5.0, min(4, n) * 2.4 + 0.4), math.ceil(n / 4) * 2.6 + 0.5),
     )
+
+
+# -- calibration of predicted success (post-grasp framework, Fig. 6) ---------------------------
+
+
+def reliability_diagrams(fig, entries: list[dict], level: str) -> None:
+    """One column per entry: observed success against mean predicted probability per bin
+    (top), and how many grasps each bin holds (bottom).
+
+    ``entries`` are the calibration entries of the collect-task kind (``name``, ``ece``,
+    ``n``, ``bins`` with ``edges``, ``count``, ``predicted``, ``observed``, ``lo``, ``hi``).
+    """
+    axes = fig.subplots(
+        2, len(entries), squeeze=False, sharex="col", gridspec_kw={"height_ratios": [3, 1]}
+    )
+    for j, e in enumerate(entries):
+        ax, hist = axes[0, j], axes[1, j]
+        b = e["bins"]
+        edges = np.asarray(b["edges"], dtype=float)
+        count = np.asarray(b["count"], dtype=float)
+        used = count > 0
+        pred = np.asarray([np.nan if v is None else v for v in b["predicted"]], dtype=float)
+        obs = np.asarray([np.nan if v is None else v for v in b["observed"]], dtype=float)
+        lo, hi = np.asarray(b["lo"], dtype=float), np.asarray(b["hi"], dtype=float)
+        ax.plot([0, 1], [0, 1], color="0.5", linestyle="--", linewidth=1)
+        ax.fill_between(pred[used], lo[used], hi[used], alpha=0.25)
+        ax.errorbar(
+            pred[used],
+            obs[used],
+            yerr=[obs[used] - lo[used], hi[used] - obs[used]],
+            marker="o",
+            capsize=3,
+        )
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_title(f"{e['name']}\nn={e['n']}, ECE={e['ece']:.3f}", fontsize="small")
+        ax.grid(alpha=0.3)
+        hist.bar(0.5 * (edges[:-1] + edges[1:]), count, width=np.diff(edges) * 0.9, color="0.6")
+        hist.set_xlabel("predicted P(success)")
+        hist.grid(axis="y", alpha=0.3)
+    axes[0, 0].set_ylabel(f"observed success\n({level} interval)")
+    axes[1, 0].set_ylabel("grasps")
+
+
+def threshold_curves(fig, entries: list[dict], level: str) -> None:
+    """Success rate among the grasps kept against the fraction kept, one line per entry.
+
+    Raising the abort threshold moves each line from the right (everything kept, the
+    base success rate) to the left; the band is the rate's binomial interval.
+    """
+    ax = fig.subplots()
+    for e in entries:
+        c = e["curve"]
+        kept = 100 * np.asarray(c["kept"], dtype=float)
+        rate = 100 * np.asarray(c["success_rate"], dtype=float)
+        (line,) = ax.step(kept, rate, where="post", label=f"{e['name']} (n={e['n']})")
+        ax.fill_between(
+            kept,
+            100 * np.asarray(c["lo"], dtype=float),
+            100 * np.asarray(c["hi"], dtype=float),
+            step="post",
+            alpha=0.15,
+            color=line.get_color(),
+        )
+    ax.set_xlim(100, 0)
+    ax.set_ylim(0, 105)
+    ax.set_xlabel("grasps kept (%), as the abort threshold rises")
+    ax.set_ylabel(f"success rate of the kept (%), {level} interval")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")

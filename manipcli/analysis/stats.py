@@ -133,3 +133,17 @@ def mann_whitney(a: Iterable[float], b: Iterable[float]) -> float | None:
     from scipy.stats import mannwhitneyu
 
     return float(mannwhitneyu(x, y, alternative="two-sided").pvalue)
+
+
+def binomial_mean_abs_deviation(n: int, p: float) -> float:
+    """E|K/n − p| for K ~ Binomial(n, p): how far an observed rate strays from a true p.
+
+    The part of a calibration error that sampling alone explains: a bin of n grasps whose
+    true success probability is exactly its prediction p is off by this much on average.
+    """
+    if n <= 0:
+        return 0.0
+    from scipy.stats import binom
+
+    k = np.arange(n + 1)
+    return float(np.sum(binom.pmf(k, n, p) * np.abs(k / n - p)))
