@@ -212,8 +212,8 @@ def task(
         task_config=task_config.model_dump(mode="json"),
         perturb=half,
         policy=policy,
-        sensing_model=str(sensing) if sensing else None,
-        task_model=str(task_m) if task_m else None,
+        sensing_model=str(sensing.resolve()) if sensing else None,
+        task_model=str(task_m.resolve()) if task_m else None,
     )
     started = time.perf_counter()
     records = inv.run_trials(task_trial, [payload] * trials, description=f"{task_name} trials")
