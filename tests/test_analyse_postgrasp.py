@@ -8,6 +8,9 @@ check that the kinds read what the commands write.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -147,8 +150,6 @@ def test_json_report_and_plots_of_the_calibration(tmp_path):
     constructed_runs(tmp_path / "runs")
     r = cli("analyse", "runs", "--json", "--plots", "figs", "--report", "r.md", "-q", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    import json
-
     out = json.loads(r.stdout)
     entry = out["kinds"]["collect-task"]["calibration"]["drop"]
     assert entry["ece"] == pytest.approx(0.125) and entry["curve"]["kept"] == [1.0, 0.5]
@@ -158,6 +159,20 @@ def test_json_report_and_plots_of_the_calibration(tmp_path):
         assert f"figs/{name}.png" in (tmp_path / "r.md").read_text()
     text = (tmp_path / "r.md").read_text()
     assert "calibration of the predicted success" in text and "| drop | 200 |" in text
+    # the results script's closing table reads this JSON
+    (tmp_path / "a.json").write_text(r.stdout)
+    script = Path(__file__).resolve().parents[1] / "examples" / "postgrasp" / "compare_paper.py"
+    table = subprocess.run(
+        [sys.executable, str(script), str(tmp_path / "a.json")],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    rows = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()}
+    assert "| 200 | 68% [" in rows["drop"] and "0.125 (above target)" in rows["drop"]
+    assert "| 85% [" in rows["drop"]  # the top half and quarter: the 0.85 grasps
+    assert "| 40 |" in rows["place"] and "0.000" in rows["place"]
+    assert "| 0 | – |" in rows["insert"]
     sections = analyse(load_runs([str(tmp_path / "runs")]))
     write_outputs(sections, report=tmp_path / "r.html")
     html = (tmp_path / "r.html").read_text()

@@ -1,0 +1,64 @@
+"""The paper's Fig. 6 figures beside manip's, as Markdown, from `manip analyse --json`.
+
+    python3 examples/postgrasp/compare_paper.py analyse.json >> docs/results-post-grasp.md
+
+Standard library only (run by examples/postgrasp/results.sh with any python3).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+# Section 4: "Dropping increases from 80% to near 100% success, placing increases from 40%
+# to 60%, and insertion increases from 50% to 60%" (success without a threshold → with).
+PAPER = {"drop": ("80%", "~100%"), "place": ("40%", "60%"), "insert": ("50%", "60%")}
+ECE_TARGET = 0.05  # issue 5's target for every task
+KEPT = (0.5, 0.25)
+
+
+def at(curve: dict, fraction: float) -> str:
+    """Success of the kept at the highest threshold that keeps at least ``fraction``."""
+    i = max((j for j, k in enumerate(curve["kept"]) if k >= fraction - 1e-12), default=0)
+    return (
+        f"{100 * curve['success_rate'][i]:.0f}% [{100 * curve['lo'][i]:.0f}, "
+        f"{100 * curve['hi'][i]:.0f}] (t = {curve['threshold'][i]:.2f})"
+    )
+
+
+def main(path: str) -> None:
+    with open(path, encoding="utf-8") as fh:
+        kinds = json.load(fh)["kinds"]
+    entries = kinds.get("collect-task", {}).get("calibration", {})
+    print("## Comparison with the paper\n")
+    print(
+        "Success rate without a threshold and with one (paper, section 4 and Fig. 6), beside "
+        "manip's on its validation trials: all judged grasps, and the top half and quarter "
+        "by predicted probability (95% Wilson intervals, t the abort threshold). ECE target "
+        f"(issue 5): at most {ECE_TARGET}.\n"
+    )
+    cols = ["task", "paper: all → thresholded", "manip: trials", "manip: all"]
+    cols += [f"manip: top {100 * k:g}%" for k in KEPT] + ["ECE", "ECE if calibrated"]
+    print("| " + " | ".join(cols) + " |")
+    print("| " + " | ".join("---" for _ in cols) + " |")
+    for task in ("place", "drop", "insert"):
+        paper = " → ".join(PAPER[task])
+        e = entries.get(task)
+        if e is None:
+            print(f"| {task} | {paper} | 0 | – | – | – | – | – |")
+            continue
+        c = e["curve"]
+        cells = [task, paper, str(e["n"]), at(c, 1.0), *(at(c, k) for k in KEPT)]
+        ok = "" if e["ece"] <= ECE_TARGET else " (above target)"
+        cells += [f"{e['ece']:.3f}{ok}", f"{e['ece_if_calibrated']:.3f}"]
+        print("| " + " | ".join(cells) + " |")
+    print(
+        "\nWhere the simulation departs from the paper's set-up by design (the simulated "
+        "hand, its singulation rate, the teleported transfer, retries from a refilled bin) "
+        "and what that does to these figures: docs/post-grasp.md, sections *Deviations from "
+        "the paper* and *Known limitations*."
+    )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

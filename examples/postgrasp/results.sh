@@ -1,0 +1,88 @@
+#!/usr/bin/env bash
+# Reproduce the post-grasp paper's experiments (section 4, Figures 4 and 6) with manip's own
+# commands, and write the report `manip analyse` makes of them as docs/results-post-grasp.md
+# (figures in docs/results-post-grasp_files/).
+#
+#   bash examples/postgrasp/results.sh [GRASPS] [TRIALS] [VALIDATION] [WORKERS]
+#        # defaults: 2000 grasps, 1000 perturbed trials and 500 validation trials per task,
+#        # all cores
+#
+# 1. `collect grasps`: GRASPS blind grasps of markers from the bin (the sensing data set);
+# 2. `fit-sensing` on them: prior, GP likelihood, posterior grid; held-out log-likelihood
+#    and coverage of the 50% / 90% posterior regions;
+# 3. `collect task --policy perturb` for place, drop and insert: TRIALS trials each, the
+#    action parameter p = x + ε with ε uniform in the task's own ±Δr × ±Δθ box
+#    (plugins.tasks.<task>.perturb; override with PERTURB_PLACE=0.015,0.35 etc.);
+# 4. `fit-task` per task: φ(ε) and its mean predictive std against trials (Fig. 4 bottom);
+# 5. `collect task --policy predicted` per task: VALIDATION trials each, the best action
+#    from the finger encoders alone, with its predicted probability (the validation);
+# 6. `manip analyse` of all of it: calibration (reliability diagram, ECE) and success rate
+#    against the fraction of grasps kept as the abort threshold rises (Fig. 6), the
+#    sensing and task models' figures, into REPORT (default docs/results-post-grasp.md),
+#    followed by the paper's figures beside manip's (examples/postgrasp/compare_paper.py).
+#
+# Runs go to runs/postgrasp-results/ in the repository (OUT=... to change it), one folder
+# per step, models to its models/ folder. The folders are kept between invocations: with
+# RESUME=1 a step whose run already finished is skipped (a step cut short is redone from
+# scratch). Pass SEED=n to change the seed of every step (default 1).
+#
+# Duration, measured with a smoke run (100 grasps, 60 + 60 trials per task, 1 worker) on
+# the shared 2-core machine under load: collect grasps ≈ 0.5 s a grasp, collect task
+# ≈ 4 s a trial (place, drop, insert alike, including re-grasps until one marker is held),
+# fit-sensing and fit-task ≈ 10-60 s each, analyse ≈ 30 s. The full size (2,000 grasps,
+# 3 × 1,000 + 3 × 500 task trials) is therefore about 0.3 h + 5 h with one worker, about
+# half that with two workers on a quiet 2-core machine.
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/../.." && pwd)"
+grasps="${1:-2000}"
+trials="${2:-1000}"
+validation="${3:-500}"
+workers="${4:-$(python3 -c 'import os; print(os.cpu_count())')}"
+out="${OUT:-$repo/runs/postgrasp-results}"
+report="${REPORT:-$repo/docs/results-post-grasp.md}"
+seed="${SEED:-1}"
+models="$out/models"
+tasks=(place drop insert)
+mkdir -p "$out" "$models"
+cd "$repo"
+
+step() {  # step NAME ARGS...: one manip command whose run goes to $out/NAME, skipped if
+          # RESUME=1 and it finished before; otherwise its folder is emptied first
+  local name="$1"; shift
+  if [[ "${RESUME:-0}" == 1 && -f "$out/.done-$name" ]]; then
+    echo "skip $name (done)"; return
+  fi
+  rm -rf "${out:?}/$name" "$out/.done-$name"
+  echo "== $name: manip $*"
+  manip "$@" --seed "$seed" --runs-dir "$out/$name" -q
+  touch "$out/.done-$name"
+}
+
+step grasps collect grasps --trials "$grasps" --workers "$workers"
+step fit-sensing fit-sensing "$out"/grasps/*.mcap --out "$models/sensing"
+
+for task in "${tasks[@]}"; do
+  var="PERTURB_${task^^}"
+  perturb=()
+  if [[ -n "${!var:-}" ]]; then perturb=(--perturb "${!var}"); fi
+  step "perturb-$task" collect task --task "$task" --trials "$trials" "${perturb[@]}" \
+    --workers "$workers"
+  step "fit-task-$task" fit-task "$out/perturb-$task"/*.mcap --task "$task" \
+    --out "$models/task-$task"
+done
+
+for task in "${tasks[@]}"; do
+  step "predicted-$task" collect task --task "$task" --policy predicted \
+    --sensing-model "$models/sensing" --task-model "$models/task-$task" \
+    --trials "$validation" --workers "$workers"
+done
+
+analysed=("$out/grasps" "$out/fit-sensing")
+for task in "${tasks[@]}"; do
+  analysed+=("$out/perturb-$task" "$out/fit-task-$task" "$out/predicted-$task")
+done
+rm -rf "$out/analyse"
+manip analyse "${analysed[@]}" --report "$report" --runs-dir "$out/analyse" --json -q \
+  > "$out/analyse.json"
+python3 "$repo/examples/postgrasp/compare_paper.py" "$out/analyse.json" >> "$report"
+echo "wrote $report"
