@@ -169,6 +169,10 @@ def test_json_report_and_plots_of_the_calibration(tmp_path):
         check=True,
     ).stdout
     rows = {line.split(" | ")[0].strip("| "): line for line in table.splitlines()}
+    report = tmp_path / "r.md"
+    subprocess.run([sys.executable, str(script), str(tmp_path / "a.json"), str(report)], check=True)
+    text = report.read_text()
+    assert text.index("## Comparison with the paper") < text.index("## Provenance")
     assert "| 200 | 68% [" in rows["drop"] and "0.125 (above target)" in rows["drop"]
     assert "| 85% [" in rows["drop"]  # the top half and quarter: the 0.85 grasps
     assert "| 40 |" in rows["place"] and "0.000" in rows["place"]
@@ -229,3 +233,24 @@ def test_fit_runs_show_their_held_out_figures_and_std_curve(real, tmp_path):
     written = write_outputs(sections, plots_dir=tmp_path / "figs")
     names = {Path(p).stem for p in written["figures"]}
     assert {"fit-sensing-coverage", "fit-task-std"} <= names
+
+
+def test_all_failures_or_all_successes_draw_and_bound_their_rates(tmp_path):
+    from manipcli.analysis import plots
+
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    rng = np.random.default_rng(2)
+    for task, ok in (("insert", False), ("drop", True)):
+        recs = [record(task, float(p), ok) for p in rng.uniform(0.02, 0.3, 37)]
+        syn.write_run(folder / f"{task}.mcap", "collect-task", recs)
+    section = section_of(analyse(load_runs([str(folder)])), "collect-task")
+    for task, rate in (("insert", 0.0), ("drop", 1.0)):
+        e = section.data["calibration"][task]
+        c, b = e["curve"], e["bins"]
+        assert all(r == rate for r in c["success_rate"])
+        assert all(lo <= rate <= hi for lo, hi in zip(c["lo"], c["hi"], strict=True))
+        for n, obs, lo, hi in zip(b["count"], b["observed"], b["lo"], b["hi"], strict=True):
+            assert (obs is None) == (n == 0) and (n == 0 or lo <= obs <= hi)
+    for figure in section.figures:
+        assert plots.render(figure, dpi=40).startswith(PNG)

@@ -1,6 +1,9 @@
 """The paper's Fig. 6 figures beside manip's, as Markdown, from `manip analyse --json`.
 
-    python3 examples/postgrasp/compare_paper.py analyse.json >> docs/results-post-grasp.md
+    python3 examples/postgrasp/compare_paper.py analyse.json            # print the section
+    python3 examples/postgrasp/compare_paper.py analyse.json REPORT.md  # insert it there
+
+In a report the section goes before its provenance table (or at the end if it has none).
 
 Standard library only (run by examples/postgrasp/results.sh with any python3).
 """
@@ -26,12 +29,15 @@ def at(curve: dict, fraction: float) -> str:
     )
 
 
-def main(path: str) -> None:
+def section(path: str) -> list[str]:
+    """The Markdown lines of the comparison, from the analyse JSON at ``path``."""
     with open(path, encoding="utf-8") as fh:
         kinds = json.load(fh)["kinds"]
     entries = kinds.get("collect-task", {}).get("calibration", {})
-    print("## Comparison with the paper\n")
-    print(
+    out: list[str] = []
+    add = out.append
+    add("## Comparison with the paper\n")
+    add(
         "Success rate without a threshold and with one (paper, section 4 and Fig. 6), beside "
         "manip's on its validation trials: all judged grasps, and the top half and quarter "
         "by predicted probability (95% Wilson intervals, t the abort threshold). ECE target "
@@ -39,26 +45,40 @@ def main(path: str) -> None:
     )
     cols = ["task", "paper: all → thresholded", "manip: trials", "manip: all"]
     cols += [f"manip: top {100 * k:g}%" for k in KEPT] + ["ECE", "ECE if calibrated"]
-    print("| " + " | ".join(cols) + " |")
-    print("| " + " | ".join("---" for _ in cols) + " |")
+    add("| " + " | ".join(cols) + " |")
+    add("| " + " | ".join("---" for _ in cols) + " |")
     for task in ("place", "drop", "insert"):
         paper = " → ".join(PAPER[task])
         e = entries.get(task)
         if e is None:
-            print(f"| {task} | {paper} | 0 | – | – | – | – | – |")
+            add(f"| {task} | {paper} | 0 | – | – | – | – | – |")
             continue
         c = e["curve"]
         cells = [task, paper, str(e["n"]), at(c, 1.0), *(at(c, k) for k in KEPT)]
         ok = "" if e["ece"] <= ECE_TARGET else " (above target)"
         cells += [f"{e['ece']:.3f}{ok}", f"{e['ece_if_calibrated']:.3f}"]
-        print("| " + " | ".join(cells) + " |")
-    print(
+        add("| " + " | ".join(cells) + " |")
+    add(
         "\nWhere the simulation departs from the paper's set-up by design (the simulated "
         "hand, its singulation rate, the teleported transfer, retries from a refilled bin) "
         "and what that does to these figures: docs/post-grasp.md, sections *Deviations from "
-        "the paper* and *Known limitations*."
+        "the paper* and *Known limitations*.\n"
     )
+    return out
+
+
+def main(args: list[str]) -> None:
+    text = "\n".join(section(args[0]))
+    if len(args) < 2:
+        sys.stdout.write(text)
+        return
+    with open(args[1], encoding="utf-8") as fh:
+        report = fh.read()
+    head, mark, tail = report.partition("\n## Provenance")
+    report = f"{head}\n{text}{mark}{tail}" if mark else f"{report}\n{text}"
+    with open(args[1], "w", encoding="utf-8") as fh:
+        fh.write(report)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(sys.argv[1:])

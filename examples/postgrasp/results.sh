@@ -24,7 +24,10 @@
 # Runs go to runs/postgrasp-results/ in the repository (OUT=... to change it), one folder
 # per step, models to its models/ folder. The folders are kept between invocations: with
 # RESUME=1 a step whose run already finished is skipped (a step cut short is redone from
-# scratch). Pass SEED=n to change the seed of every step (default 1).
+# scratch). Every step has its own seed, SEED·100 + its number in the order below (SEED
+# default 1): the trials of a step draw their bins and grasps from the seed and the trial's
+# index, so steps sharing a seed would grasp the same markers the same way, and the
+# validation would re-run grasps the models were fitted on.
 #
 # Duration, measured with a smoke run (100 grasps, 60 + 60 trials per task, 1 worker) on
 # the shared 2-core machine under load: collect grasps ≈ 0.5 s a grasp, collect task
@@ -46,15 +49,17 @@ tasks=(place drop insert)
 mkdir -p "$out" "$models"
 cd "$repo"
 
+n_step=0
 step() {  # step NAME ARGS...: one manip command whose run goes to $out/NAME, skipped if
           # RESUME=1 and it finished before; otherwise its folder is emptied first
   local name="$1"; shift
+  n_step=$((n_step + 1))
   if [[ "${RESUME:-0}" == 1 && -f "$out/.done-$name" ]]; then
     echo "skip $name (done)"; return
   fi
   rm -rf "${out:?}/$name" "$out/.done-$name"
-  echo "== $name: manip $*"
-  manip "$@" --seed "$seed" --runs-dir "$out/$name" -q
+  echo "== $name: manip $* --seed $((seed * 100 + n_step))"
+  manip "$@" --seed "$((seed * 100 + n_step))" --runs-dir "$out/$name" -q
   touch "$out/.done-$name"
 }
 
@@ -84,5 +89,5 @@ done
 rm -rf "$out/analyse"
 manip analyse "${analysed[@]}" --report "$report" --runs-dir "$out/analyse" --json -q \
   > "$out/analyse.json"
-python3 "$repo/examples/postgrasp/compare_paper.py" "$out/analyse.json" >> "$report"
+python3 "$repo/examples/postgrasp/compare_paper.py" "$out/analyse.json" "$report"
 echo "wrote $report"

@@ -323,7 +323,7 @@ def reliability_diagrams(fig, entries: list[dict], level: str) -> None:
         ax.errorbar(
             pred[used],
             obs[used],
-            yerr=[obs[used] - lo[used], hi[used] - obs[used]],
+            yerr=[np.maximum(obs[used] - lo[used], 0), np.maximum(hi[used] - obs[used], 0)],
             marker="o",
             capsize=3,
         )

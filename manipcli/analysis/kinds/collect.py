@@ -79,7 +79,12 @@ def calibration_entry(predicted, outcome, options: Options, n_bins: int = N_BINS
     n_kept = np.asarray(curve["n_kept"], dtype=int)
     kept_successes = np.rint(np.asarray(curve["success_rate"]) * n_kept).astype(int)
     lo, hi = intervals[options.interval](kept_successes, n_kept, options.confidence)
+    # at 0 or n successes the vectorised bounds may miss the rate by a rounding error
+    rate = np.asarray(curve["success_rate"], dtype=float)
+    lo, hi = np.minimum(lo, rate), np.maximum(hi, rate)
     used = bins["count"] > 0
+    bins["lo"] = np.where(used, np.minimum(bins["lo"], np.nan_to_num(bins["observed"])), 0.0)
+    bins["hi"] = np.where(used, np.maximum(bins["hi"], np.nan_to_num(bins["observed"])), 1.0)
     if_calibrated = sum(
         int(c) * stats.binomial_mean_abs_deviation(int(c), float(m))
         for c, m in zip(bins["count"][used], bins["predicted"][used], strict=True)
