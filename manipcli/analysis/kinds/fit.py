@@ -238,6 +238,8 @@ class FitTask(Kind):
 
 
 def _std_curves(fig, models: list[dict]) -> None:
+    from matplotlib.ticker import NullLocator
+
     ax = fig.subplots()
     for m in models:
         pts = [p for p in m["std_curve"] if p.get("trials") and p.get("mean_std") is not None]
@@ -249,6 +251,10 @@ def _std_curves(fig, models: list[dict]) -> None:
                 label=str(m["task"]),
             )
     ax.set_xscale("log")
+    ticks = sorted({int(p["trials"]) for m in models for p in m["std_curve"] if p.get("trials")})
+    if ticks:  # the curve's own trial counts, as plain numbers
+        ax.set_xticks(ticks, [str(t) for t in ticks], fontsize="small")
+        ax.xaxis.set_minor_locator(NullLocator())
     ax.set_xlabel("trials")
     ax.set_ylabel("mean predictive std of φ")
     ax.grid(alpha=0.3, which="both")
