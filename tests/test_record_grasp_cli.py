@@ -223,3 +223,43 @@ def test_goal_region_bad_input(manip, tmp_path, peg):
     assert_bad_input(
         manip("record-grasp", peg, *hand, "--goal-region", "auto"), "no verified grasp"
     )
+
+
+def test_preshape_is_recorded_with_the_grasp_and_played_by_the_verification(manip, tmp_path, peg):
+    from manipcli.grasps.database import load_database
+
+    top = "0 0 0.2 3.14159 0 0"  # barrett from above the 12 cm peg
+    shape = "spread=1.5708,f3_prox=1.5708,f3_dist=0.5236"
+    r = manip("record-grasp", peg, "--hand", "barrett", "--grasp", top, "--preshape", shape)
+    assert r.returncode == 0, r
+    g = load_database(tmp_path / "grasps" / "peg.toml").for_hand("barrett")[0]
+    assert g.preshape == pytest.approx({"spread": 1.5708, "f3_prox": 1.5708, "f3_dist": 0.5236})
+    # the verification plays it: the spread stays at 90° as the fingers close
+    r = manip(
+        "record-grasp",
+        peg,
+        "--hand",
+        "barrett",
+        "--grasp",
+        top,
+        "--preshape",
+        shape,
+        "--verify",
+        "--json",
+    )
+    assert r.returncode == 0, r
+    (trial,) = read_run(tmp_path / r.json()["run"]).trials
+    assert trial["encoders"][0] == pytest.approx(1.5708, abs=0.02), trial
+    r = manip("record-grasp", peg, "--hand", "barrett", "--grasp", top, "--verify", "--json")
+    (trial,) = read_run(tmp_path / r.json()["run"]).trials
+    assert trial["encoders"][0] == pytest.approx(0.0, abs=0.02), trial
+
+
+def test_preshape_bad_input(manip, tmp_path, peg):
+    args = ["record-grasp", peg, "--hand", "barrett", "--grasp", "0 0 0.2 3.14159 0 0"]
+    assert_bad_input(manip(*args, "--preshape", "spred=1"), "spread")
+    assert_bad_input(manip(*args, "--preshape", "spread"), "joint=radians")
+    assert_bad_input(manip(*args, "--preshape", "spread=x"), "joint=radians")
+    assert_bad_input(manip(*args, "--preshape", "spread=4"), "range")
+    assert_bad_input(manip("record-grasp", peg, "--list", "--preshape", "spread=1"), "--list")
+    assert not (tmp_path / "grasps").exists()

@@ -265,6 +265,12 @@ def record_grasp(
     pregrasp_offset: float | None = typer.Option(
         None, "--pregrasp-offset", help="Pregrasp retreat along the approach (m)."
     ),
+    preshape: str | None = typer.Option(
+        None,
+        "--preshape",
+        help="Finger joints on the approach, over the open hand: 'joint=radians,…' (the "
+        "hand's joint names, e.g. barrett 'spread=1.5708,f3_prox=1.5708').",
+    ),
     sample: int = typer.Option(0, "--sample", min=0, help="Sample N antipodal grasps on the mesh."),
     verify: bool = typer.Option(False, "--verify", help="Keep only grasps that hold when lifted."),
     list_: bool = typer.Option(False, "--list", help="Show the object's grasp database."),
@@ -284,7 +290,7 @@ def record_grasp(
     from manipcli import library, plugins
     from manipcli.errors import BadInput
     from manipcli.grasps.database import add_grasps, load_database, save_database
-    from manipcli.grasps.record import new_database, record_grasps
+    from manipcli.grasps.record import new_database, parse_preshape, record_grasps
 
     resolved = inv.resolved
     model = library.find_object(obj, resolved)
@@ -301,9 +307,9 @@ def record_grasp(
         )
 
     if list_:
-        if grasp or sample or verify:
+        if grasp or sample or verify or preshape:
             raise BadInput(
-                "--list cannot be combined with --grasp, --sample or --verify",
+                "--list cannot be combined with --grasp, --sample, --verify or --preshape",
                 "list first, then record in a second command",
             )
         shown = db.for_hand(hand) if hand else list(db.grasps)
@@ -323,9 +329,9 @@ def record_grasp(
         }
 
     if goal_region is not None:
-        if grasp or sample or verify:
+        if grasp or sample or verify or preshape:
             raise BadInput(
-                "--goal-region cannot be combined with --grasp, --sample or --verify",
+                "--goal-region cannot be combined with --grasp, --sample, --verify or --preshape",
                 "record the grasp first, then set its goal region in a second command",
             )
         if hand is None:
@@ -341,6 +347,7 @@ def record_grasp(
             "no hand given", f"add --hand NAME (installed: {', '.join(plugins.names('hands'))})"
         )
     hand_obj = plugins.load("hands", hand, resolved)
+    shape = parse_preshape(preshape, hand_obj) if preshape is not None else None
     if scheduler and inv.config.executor.name == "local":
         raise BadInput("--scheduler is a dask option", "add --executor dask")
 
@@ -357,6 +364,7 @@ def record_grasp(
         hand_obj,
         explicit=grasp or [],
         pregrasp_offset=pregrasp_offset,
+        preshape=shape,
         sample=sample,
         verify=verify,
         config=inv.config.record_grasp,

@@ -84,6 +84,7 @@ def record_grasps(
     *,
     explicit: Sequence[str] = (),
     pregrasp_offset: float | None = None,
+    preshape: dict[str, float] | None = None,
     sample: int = 0,
     verify: bool = False,
     config: RecordGraspConfig | None = None,
@@ -95,12 +96,15 @@ def record_grasps(
     """Candidate grasps of ``hand`` on ``model`` (an ``ObjectModel``), verified if asked.
 
     ``explicit``: ``"x y z roll pitch yaw"`` strings (the hand frame in the object
-    frame), named g0, g1, … ; ``sample``: how many antipodal candidates to draw from
-    ``model.mesh()``, named sampled-0, … (indices skip ``taken_names``, e.g. the
-    database's, so new grasps never overwrite old ones). ``pregrasp_offset`` defaults to
-    ``config.pregrasp_offset``. ``run_trials(fn, payloads)`` must return ``fn``'s results
-    in payload order (default: ``run_inline``). ``hand``: a Hand class or instance (its
-    config is what the trials use). ``BadInput`` for a malformed ``--grasp``.
+    frame), named g0, g1, … ; ``preshape``: finger joint → position (rad) applied over the
+    hand's open preshape for every candidate (the fingers' shape on the approach, e.g. the
+    barrett's spread; ``parse_preshape`` reads the CLI's text); ``sample``: how many
+    antipodal candidates to draw from ``model.mesh()``, named sampled-0, … (indices skip
+    ``taken_names``, e.g. the database's, so new grasps never overwrite old ones).
+    ``pregrasp_offset`` defaults to ``config.pregrasp_offset``. ``run_trials(fn,
+    payloads)`` must return ``fn``'s results in payload order (default: ``run_inline``).
+    ``hand``: a Hand class or instance (its config is what the trials use). ``BadInput``
+    for a malformed ``--grasp``.
     """
     config = config if config is not None else RecordGraspConfig()
     sim_config = sim_config if sim_config is not None else SimConfig()
@@ -109,7 +113,8 @@ def record_grasps(
     pregrasp_from_grasp(np.eye(4), offset)  # BadInput early for a bad offset
 
     opener = getattr(hand_obj, "open_preshape", None)
-    preshape = dict(opener()) if callable(opener) else {}
+    shape = dict(opener()) if callable(opener) else {}
+    shape.update({str(k): float(v) for k, v in (preshape or {}).items()})
     goal = GoalRegion(
         x=config.goal_tolerance.x,
         y=config.goal_tolerance.y,
@@ -125,7 +130,7 @@ def record_grasps(
             T_obj_grasp=T_grasp,
             T_obj_pregrasp=T_pre,
             postgrasp_lifts=lifts.copy(),
-            preshape=dict(preshape),
+            preshape=dict(shape),
             goal_region=goal,
             source=source,  # type: ignore[arg-type]
         )
@@ -197,6 +202,46 @@ def record_grasps(
     return RecordResult(
         kept=kept, rejected=rejected, candidates=candidates, sampling=sampling, trials=results
     )
+
+
+def parse_preshape(text: str, hand: Any) -> dict[str, float]:
+    """Finger joint → position of ``--preshape 'joint=value,…'`` (radians, the hand's
+    ``joint_names``). ``BadInput`` for an unknown joint, a bad number, or a position
+    outside the joint's range (when the hand gives ``lower``/``upper``)."""
+    import math
+
+    from manipcli.errors import BadInput
+
+    names = list(getattr(hand, "joint_names", ()))
+    lower, upper = getattr(hand, "lower", None), getattr(hand, "upper", None)
+    fix = f"write --preshape 'joint=radians,…' with joints of {hand.name}: {', '.join(names)}"
+    out: dict[str, float] = {}
+    for item in [t for t in str(text).replace(";", ",").split(",") if t.strip()]:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        try:
+            v = float(value)
+        except ValueError:
+            v = math.nan
+        if not sep or not math.isfinite(v):
+            raise BadInput(f"--preshape item '{item.strip()}' is not joint=radians", fix)
+        if key not in names:
+            raise BadInput(f"--preshape: {hand.name} has no joint '{key}'", fix)
+        k = names.index(key)
+        if (
+            lower is not None
+            and upper is not None
+            and not (float(lower[k]) - 1e-9 <= v <= float(upper[k]) + 1e-9)
+        ):
+            raise BadInput(
+                f"--preshape {key}={v:g} is outside its range "
+                f"[{float(lower[k]):g}, {float(upper[k]):g}] rad",
+                fix,
+            )
+        out[key] = v
+    if not out:
+        raise BadInput(f"--preshape '{text}' names no joint", fix)
+    return out
 
 
 def new_database(model: Any) -> GraspDatabase:
