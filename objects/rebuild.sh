@@ -23,9 +23,9 @@ for name in "${names[@]}"; do
   case " $TACTILE " in
     *" $name "*)
       manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 --runs-dir "$runs" -q ;;
+    marker) ;;  # no sampled Barrett grasp holds it lying flat: one chosen by search, below
     *)
-      [ "$name" = marker ] || \
-        manip record-grasp "$name" --hand barrett --sample 20 --verify --runs-dir "$runs" -q ;;
+      manip record-grasp "$name" --hand barrett --sample 20 --verify --runs-dir "$runs" -q ;;
   esac
   # where sampling finds no Barrett grasp, goal grasps chosen by hand (the paper's were demonstrated)
   case "$name" in
@@ -35,6 +35,14 @@ for name in "${names[@]}"; do
            --verify --runs-dir "$runs" -q ;;
     pitcher) manip record-grasp pitcher --hand barrett --grasp "-0.2 0 0.135 0 1.5708 0" \
            --verify --runs-dir "$runs" -q ;;
+    # objects/README.md: chaotic (holds at 17 of 25 poses within ±4 mm), so its region is set
+    # from the single-axis trials of --goal-region auto, which finds no symmetric box
+    marker) manip record-grasp marker --hand barrett \
+           --grasp "0.0120 -0.0040 0.1266 3.1416 0.0000 0.0000" --pregrasp-offset 0.05 \
+           --preshape "spread=1.5708,f1_prox=0.09,f1_dist=0.03,f2_prox=0.09,f2_dist=0.03,f3_prox=0.064,f3_dist=0.0213" \
+           --verify --runs-dir "$runs" -q
+       manip record-grasp marker --hand barrett --goal-region 0.004,0.02,0.05 \
+           --runs-dir "$runs" -q ;;
   esac
 done
 rm -rf "$runs"

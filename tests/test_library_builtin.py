@@ -54,19 +54,17 @@ def test_only_the_documented_objects_lack_parallel_jaw_grasps(resolved):
 TACTILE = {"box", "can", "cup", "teacup", "drill", "pitcher", "cooler", "bottle", "bowl", "mug"}
 
 
-# objects/README.md: the 1.9 cm marker lying on the table is too thin for the Barrett's
-# fingers to close on without their tips on the table
-WITHOUT_BARRETT = {"marker"}
+def test_every_object_has_a_verified_barrett_goal_grasp(resolved):
+    """precompute-wrt and simulate-tactile refuse an object without one (the marker's,
+    lying flat 1.9 cm tall, is a two-finger pinch with a preshape: objects/README.md)."""
 
-
-def test_every_object_but_the_marker_has_a_verified_barrett_goal_grasp(resolved):
     def has_barrett(name):
         path = find_grasps(name, resolved)
         return path is not None and any(g.verified for g in load_database(path).for_hand("barrett"))
 
     lacking = {n for n in SPECS if not has_barrett(n)}
-    assert lacking == WITHOUT_BARRETT
-    assert not lacking & TACTILE
+    assert not lacking
+    assert TACTILE <= set(SPECS)
 
 
 @pytest.mark.parametrize("name", SPECS)
