@@ -259,6 +259,12 @@ def test_symmetry_of_boxes_cylinders_and_prisms():
     assert _symmetry(trimesh.creation.cylinder(0.04, 0.1, sections=64)) == "Cinf"
     assert _symmetry(trimesh.creation.cylinder(0.05, 0.05, sections=6)) == "C6"
     assert _symmetry(trimesh.creation.cylinder(0.05, 0.05, sections=3)) == "C3"
+    # slender prisms: turned by 2π/7 or 2π/8 a hexagon lands within the tolerance of its own
+    # surface (it used to be called C7 or C8); Cn needs every multiple of 2π/n to hold
+    assert _symmetry(trimesh.creation.cylinder(0.03, 0.14, sections=6)) == "C6"
+    assert _symmetry(trimesh.creation.cylinder(0.035, 0.1, sections=6)) == "C6"
+    assert _symmetry(trimesh.creation.cylinder(0.05, 0.05, sections=8)) == "C8"
+    assert _symmetry(trimesh.creation.cylinder(0.03, 0.1, sections=5)) == "C5"
     # a box turned 30° about z is still C2: the axis is vertical, not the box's own
     box = trimesh.creation.box([0.1, 0.05, 0.2])
     box.apply_transform(trimesh.transformations.rotation_matrix(0.5, [0, 0, 1]))

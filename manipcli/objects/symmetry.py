@@ -108,9 +108,15 @@ def detect_symmetry(
         q, m = rotation_deviation(points, distance, angle, axis)
         return q <= tolerance and m <= _MAX_FACTOR * tolerance
 
+    def holds_order(order: int) -> bool:
+        # Cn is a group: every multiple of 2π/n must hold, not only the first. A hexagonal
+        # prism turned by 2π/7 or 2π/8 lands within the tolerance of its own surface; turned
+        # by two or three of those steps it does not.
+        return all(holds(2.0 * np.pi * k / order) for k in range(1, order // 2 + 1))
+
     if all(holds(a) for a in IRRATIONAL_ANGLES):
         return "Cinf", 0
     for order in sorted(DETECT_ORDERS, reverse=True):
-        if holds(2.0 * np.pi / order):
+        if holds_order(order):
             return symmetry_label(order), order
     return "C1", 1
