@@ -23,7 +23,7 @@ from manipcli.tactile.belief import (
     risk,
     update,
 )
-from manipcli.tactile.grid import GridSpec, compose, planar_from_T, relative
+from manipcli.tactile.grid import HIGH_UNCERTAINTY, GridSpec, compose, planar_from_T, relative
 from manipcli.tactile.likelihood import ObservationParams, log_likelihood, sdf_sampler
 from manipcli.tactile.transition import (
     TransitionParams,
@@ -107,6 +107,19 @@ def test_grid_from_uncertainty_spans_three_sigma_and_clips_theta_to_the_period()
     assert ginf.n[2] == 1 and ginf.theta_period == 0
     idx, inside = ginf.nearest_index(np.array([0.0, 0.0, 2.0]))
     assert idx[2] == 0 and inside
+
+
+def test_the_configured_grid_is_the_high_uncertainty_grid():
+    # precompute-wrt builds its grid from tactile.extent, simulate-tactile from ±3σ of the
+    # uncertainty: the same grid must compare (and hash) equal, or every simulate-tactile
+    # run recomputes the tables precompute-wrt wrote
+    from manipcli.config import TactileConfig
+
+    extent = tuple(TactileConfig().extent)
+    for order in (0, 1, 2, 4):
+        a = GridSpec.from_extent(extent, symmetry_order=order)
+        b = GridSpec.from_uncertainty(HIGH_UNCERTAINTY, symmetry_order=order)
+        assert a == b and hash(a) == hash(b)
 
 
 def test_theta_wraps_with_the_symmetry_period():

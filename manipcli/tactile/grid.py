@@ -113,6 +113,10 @@ class GridSpec:
             st = period
         else:
             st = min(2.0 * extent[2] / (nt - 1), period / nt)
+        # rounded to 1e-12 so that equal grids reached by different arithmetic (±0.15 m
+        # from the config, ±3σ = 3 × 0.05 m from an uncertainty level) compare, and hash,
+        # equal: otherwise simulate-tactile recomputed the tables precompute-wrt had written
+        sx, sy, st = (round(v, 12) for v in (sx, sy, st))
         return cls((nx, ny, nt), (sx, sy, st), period)
 
     @classmethod
