@@ -29,12 +29,20 @@
 # index, so steps sharing a seed would grasp the same markers the same way, and the
 # validation would re-run grasps the models were fitted on.
 #
-# Duration, measured with a smoke run (100 grasps, 60 + 60 trials per task, 1 worker) on
-# the shared 2-core machine under load: collect grasps ≈ 0.5 s a grasp, collect task
-# ≈ 4 s a trial (place, drop, insert alike, including re-grasps until one marker is held),
-# fit-sensing and fit-task ≈ 10-60 s each, analyse ≈ 30 s. The full size (2,000 grasps,
-# 3 × 1,000 + 3 × 500 task trials) is therefore about 0.3 h + 5 h with one worker, about
-# half that with two workers on a quiet 2-core machine.
+# Duration. Two smoke runs (`bash examples/postgrasp/results.sh 400 80 40 2`, 2026-12-17,
+# 2 workers on the shared 2-core machine while other engineers' jobs and test suites ran)
+# took 35 and ~40 minutes end to end and measured:
+#   collect grasps       1.0-1.3 grasps/s (10-12.5 % singulate one marker)
+#   collect task         0.16-0.30 trials/s (perturb), ~0.26 trials/s (predicted); a trial
+#                        takes ~6 grasps from a refilled bin, 70-75 % hold a marker within
+#                        the 10 allowed (postgrasp.collect.grasp.max_attempts) and are judged
+#   fit-sensing, fit-task  10 s each on these sizes; analyse ~20 s
+# At those rates the full size (2,000 grasps, 3 x 1,000 perturbed and 3 x 500 predicted
+# trials) takes about 0.5 h + 3.8 h + 1.6 h = 6 hours with 2 workers on that loaded
+# machine, about 2-3 hours on a quiet one, twice that with 1 worker. TRIALS and VALIDATION
+# count task trials: the judged ones (a marker held) are the 70-75 % above. GRASPS counts
+# blind grasps: at this hand's singulation 2,000 give ~230 held (x, z) pairs, where the
+# paper's Fig. 3 has 2,000 pairs; GRASPS=18000 matches that (about 4 more hours).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 grasps="${1:-2000}"
