@@ -31,7 +31,7 @@
 #
 # Duration. Two smoke runs (`bash examples/postgrasp/results.sh 400 80 40 2`, 2026-12-17,
 # 2 workers on the shared 2-core machine while other engineers' jobs and test suites ran)
-# took 35 and ~40 minutes end to end and measured:
+# took 35 and 33 minutes end to end and measured:
 #   collect grasps       1.0-1.3 grasps/s (10-12.5 % singulate one marker)
 #   collect task         0.16-0.30 trials/s (perturb), ~0.26 trials/s (predicted); a trial
 #                        takes ~6 grasps from a refilled bin, 70-75 % hold a marker within
