@@ -251,6 +251,52 @@ def test_reorientation_turns_the_object(tea_box) -> None:
     assert 0.3 < yaw < 0.8  # physics decides; the object turned with the hand
 
 
+def test_free_space_skips_change_nothing_the_hand_feels(tea_box) -> None:
+    """The box's goal and two information WRTs at three offsets, with and without the
+    free-space skips: the same stop, the same sensors, the same readings (to within the
+    sensor noise), hand pose and joints, the same simulated time (to a step or two); and
+    the skips integrate far fewer physics steps."""
+    from manipcli.config import resolve
+    from manipcli.grasps.database import load_database
+    from manipcli.library import find_grasps
+    from manipcli.tactile.wrt import generate_wrts
+
+    resolved = resolve(env={})
+    hand = BarrettHand()
+    database = load_database(find_grasps("box", resolved))
+    wrts = generate_wrts(tea_box, hand, database, resolved.config.tactile.wrt)[:3]
+    stepped = {True: 0, False: 0}
+    for offset in [(0.0, 0.0, 0.0), (0.012, -0.008, 0.15), (-0.02, 0.015, -0.3)]:
+        for wrt in wrts:
+            out = {}
+            for skip in (False, True):
+                with World() as world:
+                    body = _scene(world, tea_box, T_planar(*offset))[0]
+                    world.step(world.steps_for(0.2))
+                    state = hand.spawn(world, wrt.T_world_home)
+                    obs = tactile.execute_wrt(
+                        world, hand, state, wrt, np.eye(4), body, np.random.default_rng(0),
+                        noise=False, only_object=True, guard="sensors", skip=skip,
+                    )  # fmt: skip
+                    out[skip] = obs, world.time, world.body_pose(body)
+                    stepped[skip] += world.stepped
+            (a, time_a, obj_a), (b, time_b, obj_b) = out[False], out[True]
+            assert b.stop_u == a.stop_u and b.arm_contact == a.arm_contact, (wrt.name, offset)
+            # a finger may touch a step apart (0.3 mm of fingertip travel)
+            assert abs(time_b - time_a) <= 2.5 * world.config.timestep
+            assert [c.sensor for c in b.contacts] == [c.sensor for c in a.contacts]
+            for x, y in zip(a.contacts, b.contacts, strict=True):
+                # a fingertip flat on a face reports the mean of pybullet's contact
+                # points over the patch, which shifts by millimetres when a finger
+                # arrives a step apart: within twice the sensor's own noise (5 mm)
+                sigma = hand.config.fingertip_position_sigma
+                assert np.linalg.norm(x.position - y.position) < 2 * sigma, wrt.name
+            assert np.allclose(b.T_world_hand, a.T_world_hand, atol=1e-3)
+            assert np.allclose(b.joints, a.joints, atol=0.02)
+            assert np.linalg.norm(obj_b[:3, 3] - obj_a[:3, 3]) < 2e-3
+    assert stepped[True] < 0.4 * stepped[False], stepped
+
+
 # ---------------------------------------------------------------- Observation records
 
 

@@ -32,6 +32,25 @@ motors' torques feel it too), and the observation tables (``manipcli.tactile.pre
 stop on any hand–object contact, so the simulator and the tables agree. ``guard=
 "sensors"`` stops only on contacts the tactile sensors feel.
 
+Free-space skips (``skip=True``, the default of ``execute_wrt``). Most of a WRT's time is
+the hand travelling through empty space at 0.1 m/s and fingers swinging towards the
+object; stepping the physics 240 times a second there only integrates a hand that
+follows its set-point while nothing else moves. So while (a) the hand follows its
+set-point in steady state (its velocity is the commanded one; the closing finger's joint
+speeds are the commanded ones; everything else on the hand is still), (b) every other
+body is still (``World.at_rest``), and (c) the moving part stays clear of every
+other body by more than ``SKIP_MARGIN`` over the whole skip (a bound of how far any of
+its points can move, against ``World.clearance``), the set-points are passed without
+stepping: the moving part is put where steady tracking takes it (its lag behind the
+set-point and its velocities kept), the clock advances by the skipped steps
+(``World.elapse``) and the next set-point runs in the physics again, which re-checks
+contacts. At most ``SKIP_MAX`` set-points go at once, the last ``SKIP_TAIL`` set-points of
+a straight segment and of a finger's travel always run in the physics, and within
+``SKIP_MARGIN`` of anything (the object, the table) every step is simulated, so guarded
+moves stop at the first sensed contact exactly as without skips (``tests/
+test_sim_tactile.py`` compares both on the same offsets). The hand's links do not collide
+with each other (pybullet's default), so a finger's clearance is to other bodies only.
+
 The hand must offer the barrett hand's interface (``sensors``, ``joint_names``,
 ``finger_chains``, ``finger_links``, ``drive``, ``upper``, ``coupling`` and the
 sensor-noise settings in its config).
@@ -39,6 +58,7 @@ sensor-noise settings in its config).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -55,6 +75,13 @@ _PAD_TOL = 0.002  # m: in-plane and off-plane tolerance of a pad's rectangle
 #: what stops a guarded motion: any contact of the hand ("any", the paper's assumption
 #: that no actual contact goes unnoticed, section 4.3) or only a contact a sensor feels
 GUARDS = ("any", "sensors")
+SKIP_MARGIN = 0.005  # m: within this of any other body every step is simulated
+SKIP_MAX = 120  # set-points passed at most in one skip (0.5 s at 240 Hz)
+SKIP_TAIL = 8  # set-points at the end of a segment or a finger's travel always simulated
+SKIP_RETRY = 4  # steps simulated before trying again when a skip was not possible
+_TRACK_LINEAR = 1e-3  # m/s: "follows its set-point" and "still" tolerances
+_TRACK_ANGULAR = 1e-2  # rad/s
+_STILL_STEPS = 4  # steps everything must have been still before a wait ends early
 
 
 class WRTLike(Protocol):
@@ -74,27 +101,38 @@ class WRTLike(Protocol):
 
 
 def touched_sensors(
-    world: World, hand: Any, state: HandState, *, only_body: int | None = None
+    world: World,
+    hand: Any,
+    state: HandState,
+    *,
+    only_body: int | None = None,
+    links: set[str] | None = None,
 ) -> dict[str, list[Contact]]:
     """Sensor name → the contact points it feels now (from the last step's contacts).
 
     Only sensors that feel something appear; contacts between the hand and itself are
-    ignored, and so are contacts with bodies other than ``only_body`` if it is given.
+    ignored, and so are contacts with bodies other than ``only_body`` if it is given, and
+    sensors on links other than ``links`` if it is given.
     """
     limit = hand.config.contact_distance
     links_by_index = {i: name for name, i in state.data["links"].items()}
     by_link: dict[str, list] = {}
     for spec in hand.sensors:
-        by_link.setdefault(spec.link, []).append(spec)
+        if links is None or spec.link in links:
+            by_link.setdefault(spec.link, []).append(spec)
     out: dict[str, list[Contact]] = {}
+    touching = {
+        i
+        for i in world.touching_links(state.body, only_body, limit)
+        if links_by_index.get(i) in by_link
+    }
+    if not touching:
+        return out  # nothing on a sensor's link (the common case: no points to build)
     poses: dict[int, np.ndarray] = {}
     for c in world.contacts(state.body, only_body):
-        if c.body_b == state.body or c.distance > limit:
+        if c.link_a not in touching or c.body_b == state.body or c.distance > limit:
             continue
-        link = links_by_index.get(c.link_a)
-        specs = by_link.get(link, ())
-        if not specs:
-            continue
+        specs = by_link[links_by_index[c.link_a]]
         if c.link_a not in poses:
             poses[c.link_a] = inv(world.link_pose(state.body, c.link_a))
         T_link_world = poses[c.link_a]
@@ -110,13 +148,9 @@ def touched_links(
     world: World, hand: Any, state: HandState, *, only_body: int | None = None
 ) -> set[str]:
     """Names of the hand links touching another body now (any surface, sensed or not)."""
-    limit = hand.config.contact_distance
     links_by_index = {i: name for name, i in state.data["links"].items()}
-    return {
-        links_by_index[c.link_a]
-        for c in world.contacts(state.body, only_body)
-        if c.body_b != state.body and c.distance <= limit and c.link_a in links_by_index
-    }
+    touching = world.touching_links(state.body, only_body, hand.config.contact_distance)
+    return {links_by_index[i] for i in touching if i in links_by_index}
 
 
 def _on_pad(spec: Any, p_link: np.ndarray) -> bool:
@@ -193,8 +227,7 @@ def _finger_touched(
     links = set(hand.finger_links[finger])
     if guard == "any":
         return bool(links & touched_links(world, hand, state, only_body=only_body))
-    felt = touched_sensors(world, hand, state, only_body=only_body)
-    return any(spec.link in links and spec.name in felt for spec in hand.sensors)
+    return bool(touched_sensors(world, hand, state, only_body=only_body, links=links))
 
 
 def _check_guard(guard: str) -> None:
@@ -216,11 +249,13 @@ def close_fingers_guarded(
     max_seconds: float = 6.0,
     guard: str = "any",
     only_body: int | None = None,
+    skip: bool = False,
 ) -> list[str]:
     """Close the fingers one by one, each until its first contact or fully closed.
 
     ``only_body``: only contacts with that body stop a finger (a robot that knows where
-    the table is ignores the table); default: any contact.
+    the table is ignores the table); default: any contact. ``skip``: a finger swinging
+    freely passes set-points without stepping (the module docstring's free-space skips).
 
     Each finger's proximal set-point advances at ``config.guarded_speed`` (the distal
     follows at ``hand.coupling``); when the finger touches something (``guard`` "any":
@@ -240,7 +275,22 @@ def close_fingers_guarded(
         s = float(q_cmd[ip])
         top = float(hand.upper[ip])
         reason = "closed"
-        for _ in range(world.steps_for(max_seconds)):
+        budget, used = world.steps_for(max_seconds), 0
+        links = [state.data["links"][name] for name in hand.finger_links[finger]]
+        joints = [state.data["joints"][hand.joint_names[i]] for i in (ip, idist)]
+        reach = _reach(world, state.body, links[0], links) if skip else 0.0
+        next_try = 1
+        while used < budget:
+            if skip and used >= next_try:
+                room = min(budget - used - 1, int((top - s) / (rate * dt)) - SKIP_TAIL)
+                m = _skip_finger(world, hand, state, joints, links, room, rate * dt, reach)
+                next_try = used + m + (1 if m else SKIP_RETRY)
+                if m:
+                    s += m * rate * dt
+                    q_cmd[ip], q_cmd[idist] = s, hand.coupling * s
+                    hand.drive(world, state, q_cmd, indices=(ip, idist), max_velocity=2 * rate)
+                    used += m
+            used += 1
             s = min(s + rate * dt, top)
             q_cmd[ip], q_cmd[idist] = s, hand.coupling * s
             hand.drive(world, state, q_cmd, indices=(ip, idist), max_velocity=2 * rate)
@@ -264,8 +314,21 @@ def close_fingers_guarded(
     return reasons
 
 
-def _wait(world: World, seconds: float) -> None:
-    world.step(world.steps_for(seconds))
+def _wait(world: World, seconds: float, skip: bool = False) -> None:
+    """Let ``seconds`` pass with the set-points held; ``skip``: once everything (the hand
+    included) has been still for ``_STILL_STEPS`` steps, the rest passes without stepping
+    (a still world whose set-points do not change stays as it is)."""
+    n = world.steps_for(seconds)
+    if not skip:
+        world.step(n)
+        return
+    still = 0
+    for i in range(n):
+        world.step()
+        still = still + 1 if world.at_rest(None, _TRACK_LINEAR, _TRACK_ANGULAR) else 0
+        if still >= _STILL_STEPS:
+            world.elapse(n - i - 1)
+            return
 
 
 # ---------------------------------------------------------------- guarded execution
@@ -281,30 +344,162 @@ def guarded_path(
     angular_speed: float = 1.0,
     sensed: Callable[[], bool],
     record: list[np.ndarray] | None = None,
+    skip: bool = False,
 ) -> tuple[float, bool]:
     """Move the hand's target along ``path`` (m+1, 4, 4) in straight lines, guarded.
 
-    Starts from ``path[0]``; ``sensed()`` runs after every step and a True answer stops
-    the motion. Returns ``(u, stopped)``: u the path parameter of the last commanded
-    set-point (segment i + fraction t), ``stopped`` whether a contact stopped it.
+    Starts from ``path[0]``; ``sensed()`` runs after every simulated step and a True
+    answer stops the motion. ``skip``: pass set-points in free space without stepping
+    (the module docstring's free-space skips). Returns ``(u, stopped)``: u the path
+    parameter of the last commanded set-point (segment i + fraction t), ``stopped``
+    whether a contact stopped it.
     """
     k = len(path) - 1
+    dt = world.config.timestep
+    reach = _reach(world, state.body, -1) if skip else 0.0
     for i in range(k):
         T_a, T_b = path[i], path[i + 1]
         distance = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
-        angle = float(Rotation.from_matrix(T_a[:3, :3].T @ T_b[:3, :3]).magnitude())
+        rotvec = Rotation.from_matrix(T_a[:3, :3].T @ T_b[:3, :3]).as_rotvec()
+        angle = float(np.linalg.norm(rotvec))
         n = world.steps_for(max(distance / speed, angle / angular_speed))
-        for j, T in enumerate(interpolate_poses(T_a, T_b, n)):
-            hand.move_to(world, state, T)
+        poses = interpolate_poses(T_a, T_b, n)
+        # the set-point's constant twist (world frame) and how far any hand point moves
+        # per set-point: |Δp| + reach·|Δθ|
+        twist = ((T_b[:3, 3] - T_a[:3, 3]) / (n * dt), T_a[:3, :3] @ rotvec / (n * dt))
+        per_step = (distance + reach * angle) / n
+        j, next_try = 0, 1
+        while j < n:
+            if skip and j >= next_try:
+                m = _skip_hand(world, hand, state, poses, j, n - SKIP_TAIL - j, per_step, twist)
+                if record is not None:
+                    record.extend(poses[j : j + m])
+                j += m
+                next_try = j + (1 if m else SKIP_RETRY)
+            hand.move_to(world, state, poses[j])
             world.step()
             if record is not None:
-                record.append(T)
+                record.append(poses[j])
+            j += 1
             if sensed():
-                return i + (j + 1) / n, True
+                return i + j / n, True
     return float(k), False
 
 
-def _go_home(world: World, hand: Any, state: HandState, T_home: np.ndarray, preshape) -> None:
+def _reach(world: World, body: int, link: int, links: Sequence[int] | None = None) -> float:
+    """Largest distance from ``link``'s frame origin to a corner of the bounds of
+    ``links`` of ``body`` (default: every link): a bound of how far those links reach."""
+    origin = world.link_pose(body, link)[:3, 3]
+    corners = []
+    for i in world.link_indices(body) if links is None else links:
+        lo, hi = world.aabb(body, i)
+        corners.extend(itertools.product(*zip(lo, hi, strict=True)))
+    return float(np.max(np.linalg.norm(np.asarray(corners) - origin, axis=1)))
+
+
+def _hand_still(world: World, state: HandState, except_joints: Sequence[int] = ()) -> bool:
+    """Whether every joint of the hand but ``except_joints`` is still."""
+    joints = [j for j in state.data["joints"].values() if j not in except_joints]
+    speeds = world.joint_velocities(state.body, joints)
+    return bool(np.all(np.abs(speeds) <= _TRACK_ANGULAR))
+
+
+def _skip_hand(
+    world: World,
+    hand: Any,
+    state: HandState,
+    poses: np.ndarray,
+    j: int,
+    room: int,
+    per_step: float,
+    twist: tuple[np.ndarray, np.ndarray],
+) -> int:
+    """Pass set-points ``poses[j:j+m]`` of a straight segment without stepping, if the
+    hand moves freely (the module docstring's conditions); m (0: nothing skipped).
+
+    ``room``: set-points that may be skipped; ``per_step``: how far any hand point moves
+    per set-point at most; ``twist``: the set-point's (linear, angular) world velocity.
+    """
+    m = min(room, SKIP_MAX)
+    if m < 2 or per_step <= 0.0:
+        return 0
+    lin, ang = world.body_velocity(state.body)
+    p_com = world.body_com(state.body)
+    T_body = world.body_pose(state.body)
+    r = p_com - T_body[:3, 3]
+    v, w = twist
+    if (
+        float(np.linalg.norm(ang - w)) > _TRACK_ANGULAR
+        or float(np.linalg.norm(lin - v - np.cross(w, r))) > _TRACK_LINEAR
+        or not _hand_still(world, state)
+    ):
+        return 0
+    d = world.clearance(state.body, m * per_step + SKIP_MARGIN)
+    m = min(m, int((d - SKIP_MARGIN) / per_step))
+    if m < 2 or not world.at_rest(state.body, _TRACK_LINEAR, _TRACK_ANGULAR):
+        return 0
+    # steady tracking: the hand is where the set-point was a fixed time ago, so it moves
+    # as the set-point does (translation in the world, rotation about its own origin)
+    T_prev, T_new = poses[j - 1], poses[j + m - 1]
+    dR = T_new[:3, :3] @ T_prev[:3, :3].T
+    moved = T_body.copy()
+    moved[:3, :3] = dR @ T_body[:3, :3]
+    moved[:3, 3] = T_body[:3, 3] + T_new[:3, 3] - T_prev[:3, 3]
+    world.set_body_pose(state.body, moved, zero_velocity=False)
+    world.set_body_velocity(state.body, v + np.cross(w, dR @ r), ang)
+    hand.move_to(world, state, T_new)
+    world.elapse(m)
+    return m
+
+
+def _skip_finger(
+    world: World,
+    hand: Any,
+    state: HandState,
+    joints: Sequence[int],
+    links: Sequence[int],
+    room: int,
+    dq: float,
+    reach: float,
+) -> int:
+    """Pass m set-points of a closing finger without stepping, if it swings freely (the
+    module docstring's conditions); m (0: nothing skipped).
+
+    ``joints``: its (proximal, distal) joint indices, whose set-points advance by ``dq``
+    and ``coupling``·``dq`` per step; ``links``: its link indices; ``reach``: how far
+    they reach from the proximal link's origin. A point moves at most
+    dq·(1 + 2·coupling)·reach per step: the proximal turn about an axis through that
+    origin, the distal turn about one at most ``reach`` from it.
+    """
+    m = min(room, SKIP_MAX)
+    c = float(hand.coupling)
+    per_step = dq * (1.0 + 2.0 * c) * reach
+    if m < 2 or per_step <= 0.0:
+        return 0
+    rate = dq / world.config.timestep
+    speeds = world.joint_velocities(state.body, joints)
+    lin, ang = world.body_velocity(state.body)
+    if (
+        abs(speeds[0] - rate) > _TRACK_ANGULAR
+        or abs(speeds[1] - c * rate) > _TRACK_ANGULAR
+        or float(np.linalg.norm(lin)) > _TRACK_LINEAR
+        or float(np.linalg.norm(ang)) > _TRACK_ANGULAR
+        or not _hand_still(world, state, except_joints=joints)
+    ):
+        return 0
+    d = world.clearance(state.body, m * per_step + SKIP_MARGIN, links=links)
+    m = min(m, int((d - SKIP_MARGIN) / per_step))
+    if m < 2 or not world.at_rest(state.body, _TRACK_LINEAR, _TRACK_ANGULAR):
+        return 0
+    q = world.joint_positions(state.body, joints)
+    world.reset_joints(state.body, joints, q + m * dq * np.array([1.0, c]), speeds)
+    world.elapse(m)
+    return m
+
+
+def _go_home(
+    world: World, hand: Any, state: HandState, T_home: np.ndarray, preshape, skip: bool = False
+) -> None:
     """Open, then put the hand at its home pose in its preshape (the start of every WRT).
 
     The return to home is not part of any WRT's observation, so it is done by
@@ -312,7 +507,7 @@ def _go_home(world: World, hand: Any, state: HandState, T_home: np.ndarray, pres
     """
     hand.open(world, state, preshape)
     if float(np.linalg.norm(hand.pose(world, state)[:3, 3] - T_home[:3, 3])) > 1e-3:
-        _wait(world, 0.3)
+        _wait(world, 0.3, skip)
         world.set_body_pose(state.body, T_home)
         q = np.zeros(len(hand.joint_names))
         for k, name in enumerate(hand.joint_names):
@@ -323,11 +518,17 @@ def _go_home(world: World, hand: Any, state: HandState, T_home: np.ndarray, pres
         if "f2_spread" in joints:
             world.reset_joints(state.body, [joints["f2_spread"]], [q[0]])
     hand.move_to(world, state, T_home)
-    _wait(world, 0.05)
+    _wait(world, 0.05, skip)
 
 
 def reorient(
-    world: World, hand: Any, state: HandState, angle: float, *, lift: float = 0.02
+    world: World,
+    hand: Any,
+    state: HandState,
+    angle: float,
+    *,
+    lift: float = 0.02,
+    skip: bool = False,
 ) -> None:
     """Squeeze, lift by ``lift``, turn by ``angle`` about the vertical through the grasp
     point (the hand's +z at ``finger_depth``), lower, open and retreat along -z.
@@ -335,7 +536,7 @@ def reorient(
     Whether the object turns with the hand is up to physics (it may slip).
     """
     hand.close(world, state)
-    _wait(world, 0.3)
+    _wait(world, 0.3, skip)
     up = np.eye(4)
     up[2, 3] = lift
     start = hand.pose(world, state)
@@ -349,12 +550,12 @@ def reorient(
         R[:3, 3] = p - rot_z(a) @ p
         hand.move_to(world, state, R @ T0)
         world.step()
-    _wait(world, 0.1)
+    _wait(world, 0.1, skip)
     down = hand.pose(world, state)
     down[2, 3] -= lift
     move_linear(world, hand, state, down, speed=0.1, settle_steps=world.steps_for(0.1))
     hand.open(world, state)
-    _wait(world, 0.4)
+    _wait(world, 0.4, skip)
     T = hand.pose(world, state)
     back = T.copy()
     back[:3, 3] -= 0.08 * T[:3, 2]
@@ -377,6 +578,7 @@ def execute_wrt(
     only_object: bool = False,
     guard: str = "any",
     before_close: Callable[[], None] | None = None,
+    skip: bool = True,
 ) -> Observation:
     """Run ``wrt`` for the estimated object pose ``T_world_obj_est`` (4, 4); its observation.
 
@@ -396,11 +598,12 @@ def execute_wrt(
     the object's pose is never read. Readings always come from the sensors only.
     ``before_close()`` is called when the hand has stopped, before the fingers close (a
     judge's hook: the caller may look at the world there; nothing it does enters the
-    observation).
+    observation). ``skip``: free-space skips in the guarded moves and the closing (the
+    module docstring); False steps the physics through every set-point.
     """
     path = np.asarray(wrt.world_path(np.asarray(T_world_obj_est, dtype=float)), dtype=float)
-    _go_home(world, hand, state, path[0], dict(wrt.preshape))
-    _wait(world, 0.2)  # fingers reach the preshape before the hand moves
+    _go_home(world, hand, state, path[0], dict(wrt.preshape), skip)
+    _wait(world, 0.2, skip)  # fingers reach the preshape before the hand moves
 
     only = obj_body if only_object else None
 
@@ -421,19 +624,20 @@ def execute_wrt(
         angular_speed=angular_speed,
         sensed=sensed,
         record=record,
+        skip=skip,
     )
     if stopped:
         hand.move_to(world, state, hand.pose(world, state))  # hold where the contact was felt
-    _wait(world, 0.05)
+    _wait(world, 0.05, skip)
     T_world_hand = hand.pose(world, state)
     if before_close is not None:
         before_close()
     if wrt.close:
-        close_fingers_guarded(world, hand, state, guard=guard, only_body=only)
+        close_fingers_guarded(world, hand, state, guard=guard, only_body=only, skip=skip)
     contacts = read_sensors(world, hand, state, obj_body, rng, noise=noise, only_object=only_object)
     joints = hand.encoders(world, state)
     if wrt.close and float(wrt.rotate) != 0.0:
-        reorient(world, hand, state, float(wrt.rotate))
+        reorient(world, hand, state, float(wrt.rotate), skip=skip)
     return Observation(
         wrt=wrt.name,
         T_world_obj_est=np.asarray(T_world_obj_est, dtype=float).copy(),

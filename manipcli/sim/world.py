@@ -154,7 +154,8 @@ class World:
         self.client.setTimeStep(self.config.timestep)
         self.client.setGravity(0.0, 0.0, self.config.gravity)
         self.client.setPhysicsEngineParameter(numSolverIterations=self.config.solver_iterations)
-        self.steps = 0
+        self.steps = 0  # timesteps passed (``time``), stepped or ``elapse``d
+        self.stepped = 0  # timesteps the physics integrated
         self._inertial: dict[int, np.ndarray] = {}  # body -> T_link_com of its base
         self._closed = False
 
@@ -186,10 +187,62 @@ class World:
         for _ in range(int(n)):
             self.client.stepSimulation()
         self.steps += int(n)
+        self.stepped += int(n)
 
     def steps_for(self, seconds: float) -> int:
         """Number of timesteps covering ``seconds`` (at least 1)."""
         return max(1, round(seconds / self.config.timestep))
+
+    def elapse(self, n: int) -> None:
+        """Count ``n`` timesteps as passed without integrating the physics.
+
+        Only for a caller that has itself put every moving body where those steps would
+        have taken it, while nothing else moves and nothing touches (``clearance``,
+        ``at_rest``): the free-space skips of ``manipcli.sim.tactile``.
+        """
+        self.steps += int(n)
+
+    def clearance(
+        self, body: int, max_distance: float, links: Sequence[int] | None = None
+    ) -> float:
+        """Smallest distance (m) between ``body`` (only its ``links``, if given) and every
+        other body, from the current poses; ``max_distance`` if nothing is that close.
+
+        Negative when penetrating. Contacts of a body with itself are not counted.
+        """
+        c = self.client
+        best = float(max_distance)
+        for i in range(c.getNumBodies()):
+            other = c.getBodyUniqueId(i)
+            if other == body:
+                continue
+            for link in links if links is not None else (None,):
+                kwargs = {} if link is None else {"linkIndexA": int(link)}
+                for p in c.getClosestPoints(body, other, float(max_distance), **kwargs):
+                    best = min(best, float(p[8]))
+        return best
+
+    def at_rest(
+        self, exclude: int | None = None, linear: float = 1e-3, angular: float = 1e-2
+    ) -> bool:
+        """Whether every dynamic body (but ``exclude``) is still: base speed below
+        ``linear`` m/s and ``angular`` rad/s, and every joint slower than ``angular``.
+
+        A still body with nothing approaching it stays where it is, so time may pass for
+        it without stepping (``elapse``).
+        """
+        c = self.client
+        for i in range(c.getNumBodies()):
+            other = c.getBodyUniqueId(i)
+            if other == exclude or c.getDynamicsInfo(other, -1)[0] <= 0.0:
+                continue
+            lin, ang = c.getBaseVelocity(other)
+            if np.linalg.norm(lin) > linear or np.linalg.norm(ang) > angular:
+                return False
+            n = c.getNumJoints(other)
+            if n and any(abs(s[1]) > angular for s in c.getJointStates(other, range(n))):
+                return False
+        return True
 
     # ---------------------------------------------------------------- bodies
 
@@ -290,6 +343,16 @@ class World:
         lin, ang = self.client.getBaseVelocity(body)
         return np.asarray(lin, dtype=float), np.asarray(ang, dtype=float)
 
+    def body_com(self, body: int) -> np.ndarray:
+        """(3,) world position of the base's centre of mass (where its velocity is given)."""
+        return np.asarray(self.client.getBasePositionAndOrientation(body)[0], dtype=float)
+
+    def set_body_velocity(
+        self, body: int, linear: Sequence[float], angular: Sequence[float]
+    ) -> None:
+        """Set the base's linear (3,) m/s and angular (3,) rad/s velocity (its centre of mass)."""
+        self.client.resetBaseVelocity(body, [float(v) for v in linear], [float(v) for v in angular])
+
     def link_pose(self, body: int, link: int) -> np.ndarray:
         """(4, 4) pose of a link frame (``link`` -1 is the base)."""
         if link == -1:
@@ -377,10 +440,17 @@ class World:
         """(len(joints),) float joint velocities."""
         return np.array([s[1] for s in self.client.getJointStates(body, list(joints))], dtype=float)
 
-    def reset_joints(self, body: int, joints: Sequence[int], positions: Sequence[float]) -> None:
-        """Teleport joints to ``positions`` with zero velocity (no physics)."""
-        for j, q in zip(joints, positions, strict=True):
-            self.client.resetJointState(body, j, float(q), 0.0)
+    def reset_joints(
+        self,
+        body: int,
+        joints: Sequence[int],
+        positions: Sequence[float],
+        velocities: Sequence[float] | None = None,
+    ) -> None:
+        """Teleport joints to ``positions`` with ``velocities`` (default zero; no physics)."""
+        vel = [0.0] * len(joints) if velocities is None else velocities
+        for j, q, v in zip(joints, positions, vel, strict=True):
+            self.client.resetJointState(body, j, float(q), float(v))
 
     def drive_joints(
         self,
@@ -424,6 +494,21 @@ class World:
         if body_b is None:
             return self._contacts(self.client.getContactPoints(bodyA=body_a))
         return self._contacts(self.client.getContactPoints(bodyA=body_a, bodyB=body_b))
+
+    def touching_links(
+        self, body_a: int, body_b: int | None = None, max_distance: float = 0.0
+    ) -> set[int]:
+        """Link indices of ``body_a`` with a contact point (from the last step) at most
+        ``max_distance`` apart from another body (``body_b`` only, if given).
+
+        What ``contacts`` gives, reduced to the links, without building the points: the
+        cheap test a guarded move makes after every step.
+        """
+        if body_b is None:
+            points = self.client.getContactPoints(bodyA=body_a)
+        else:
+            points = self.client.getContactPoints(bodyA=body_a, bodyB=body_b)
+        return {p[3] for p in points if p[2] != body_a and p[8] <= max_distance}
 
     def closest_points(self, body_a: int, body_b: int, max_distance: float = 0.0) -> list[Contact]:
         """Pairs of points of A and B closer than ``max_distance`` (negative: penetration).
