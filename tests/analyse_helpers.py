@@ -112,28 +112,42 @@ def belief_update(trial: int, step: int, rng: np.random.Generator) -> dict:
 
 
 def tactile_run(
-    folder: Path, strategy: str, outcomes: list[bool], seed: int = 0, target: float = 0.9
+    folder: Path,
+    strategy: str,
+    outcomes: list[bool],
+    seed: int = 0,
+    target: float = 0.9,
+    *,
+    obj: str = "drill",
+    uncertainty: str = "high",
+    depth: int | None = None,
+    actions: list[int] | None = None,
 ) -> Path:
-    """A simulate-tactile-like run: trials with success, actions, selection times, beliefs."""
+    """A simulate-tactile-like run: trials with success, actions, selection times, beliefs.
+
+    ``depth``: the strategy's lookahead depth (its ``strategy_config``, as rrg-info has);
+    ``actions``: each trial's number of actions (default: drawn, 1 for open-loop)."""
     rng = np.random.default_rng(seed)
     config = {
         "seed": seed,
         "tactile": {"grid": "9x9x5", "simulate": {"target_success": target}},
         "runs": {"dir": "runs"},
     }
-    w = writer(
-        folder, "simulate-tactile", ["--object", "drill", "--strategy", strategy], config, seed
-    )
+    argv = ["--object", obj, "--strategy", strategy, "--uncertainty", uncertainty]
+    w = writer(folder, "simulate-tactile", argv, config, seed)
     t = 1_800_000_000_000_000_000
     for i, ok in enumerate(outcomes):
         n = int(rng.integers(1, 6)) if strategy != "open-loop" else 1
+        if actions is not None:
+            n = actions[i]
         for step in range(n):
             t += 50_000_000
             w.write("/tactile/belief", "foxglove.SceneUpdate", belief_update(i, step, rng), t)
         record = {
-            "object": "drill",
+            "object": obj,
             "strategy": strategy,
-            "uncertainty": "high",
+            **({"strategy_config": {"depth": depth}} if depth is not None else {}),
+            "uncertainty": uncertainty,
             "success": ok,
             "failure": None if ok else str(rng.choice(["outside goal region", "dropped"])),
             "n_actions": n,

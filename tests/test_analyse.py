@@ -179,6 +179,67 @@ def test_success_against_actions_joins_target_success_levels(tmp_path):
     ]
 
 
+def test_the_tactile_papers_figures_from_one_folder_of_runs(tmp_path):
+    """Figures 7/8 (success by object per uncertainty, at target 0.9) and Figure 9 (the
+    drill at high uncertainty: success against mean actions per strategy and depth, the
+    target success varied) come out of one folder holding every run of the results
+    script's kinds, with rrg-goal pooled over runs with and without a depth."""
+    from matplotlib.figure import Figure
+
+    runs = tmp_path / "runs"
+    seed = iter(range(100, 200))
+    for obj in ("box", "drill"):
+        for level in ("low", "high"):
+            tactile_run(runs, "open-loop", [True, False], next(seed), obj=obj, uncertainty=level)
+            tactile_run(runs, "rrg-goal", [True, True], next(seed), obj=obj, uncertainty=level)
+            tactile_run(
+                runs, "rrg-info", [True, True], next(seed), obj=obj, uncertainty=level, depth=2
+            )
+    # Figure 9: success rises with the actions spent, more so for the deeper lookahead
+    fig9 = {("rrg-goal", None): (4, 8), ("rrg-info", 1): (3, 6), ("rrg-info", 2): (2, 4)}
+    for (strategy, depth), (few, many) in fig9.items():
+        for target, n_actions, ok in ((0.5, few, [True, False]), (0.9, many, [True] * 2)):
+            tactile_run(
+                runs, strategy, ok, next(seed), target, depth=depth, actions=[n_actions] * 2
+            )
+    (section,) = analyse(load_runs([str(runs)]), Options(confidence=0.9))
+    by_name = {f.name: f for f in section.figures}
+    assert {"simulate-tactile-success-low", "simulate-tactile-success-high"} <= set(by_name)
+    fig = Figure()
+    by_name["simulate-tactile-success-high"].draw(fig)
+    (ax,) = fig.axes
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["box", "drill"]
+    # the drill's extra depth (run on one object of the two) is Figure 9's, not this one's
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend == ["strategy=open-loop", "strategy=rrg-goal", "strategy=rrg-info, depth=2"]
+    assert "simulate-tactile-success-vs-actions-box-high" not in by_name  # no targets varied
+    fig = Figure()
+    by_name["simulate-tactile-success-vs-actions-drill-high"].draw(fig)
+    (ax,) = fig.axes
+    lines = {c.get_label(): c.lines[0] for c in ax.containers}  # one errorbar per line
+    assert sorted(lines) == [
+        "strategy=rrg-goal",
+        "strategy=rrg-info, depth=1",
+        "strategy=rrg-info, depth=2",
+    ]
+    groups = {
+        (g["label"]["strategy"], g["label"]["depth"], g["label"]["target_success"]): g
+        for g in section.data["groups"]
+        if g["label"]["object"] == "drill" and g["label"]["uncertainty"] == "high"
+    }
+    # rrg-goal at 0.9: the Figure-8 run and the Figure-9 run pool (2 + 2 trials)
+    assert groups[("rrg-goal", None, 0.9)]["n"] == 4
+    for (strategy, depth), (few, many) in fig9.items():
+        lo, hi = groups[(strategy, depth, 0.5)], groups[(strategy, depth, 0.9)]
+        assert lo["success_rate"] == 0.5 and hi["success_rate"] == 1.0
+        assert lo["actions"]["mean"] == few and hi["actions"]["mean"] == many
+    # each line runs through its targets: x mean actions, y success rate (%)
+    xs, ys = lines["strategy=rrg-info, depth=1"].get_data()
+    assert list(xs) == [3.0, 6.0] and list(ys) == [50.0, 100.0]
+    labels = sorted(t.get_text() for t in ax.texts)
+    assert labels == sorted(["0.5", "0.9"] * 3)
+
+
 def test_markdown_report_links_figures_in_the_plots_folder(tmp_path):
     import re
 

@@ -47,7 +47,11 @@ def _series(groups: list[dict], keys: list[str]) -> tuple[list[str], dict[str, d
             if x_key
             else ", ".join(_label(g["label"][k]) for k in rest) or "all"
         )
-        name = ", ".join(f"{k}={_label(g['label'][k])}" for k in rest) if x_key else ""
+        name = (
+            ", ".join(f"{k}={_label(g['label'][k])}" for k in rest if g["label"].get(k) is not None)
+            if x_key
+            else ""
+        )
         if cat not in cats:
             cats.append(cat)
         series.setdefault(name, {})[cat] = g
@@ -85,11 +89,15 @@ def success_rates(fig, groups: list[dict], keys: list[str], level: str) -> None:
 ALONG_LINE = ("target_success",)  # keys that move a point along its line, not a new line
 
 
-def success_vs_actions(fig, groups: list[dict], keys: list[str]) -> None:
+def success_vs_actions(
+    fig, groups: list[dict], keys: list[str], annotate: str | None = None
+) -> None:
     """Each group's success rate against its mean number of actions.
 
     Groups that differ only in a key of ``ALONG_LINE`` (the target success rate, as in the
-    tactile paper's Fig. 9) are joined by one line; the other keys name the lines.
+    tactile paper's Fig. 9) are joined by one line; the other keys name the lines (a key
+    a group does not have, such as rrg-goal's depth, is left out of its name).
+    ``annotate``: a key whose value labels each point.
     """
     ax = fig.subplots()
     line_keys = [k for k in keys if k not in ALONG_LINE]
@@ -97,7 +105,9 @@ def success_vs_actions(fig, groups: list[dict], keys: list[str]) -> None:
     for g in groups:
         if not g.get("n") or not g.get("actions", {}).get("n"):
             continue
-        name = ", ".join(f"{k}={_label(g['label'][k])}" for k in line_keys)
+        name = ", ".join(
+            f"{k}={_label(g['label'][k])}" for k in line_keys if g["label"].get(k) is not None
+        )
         lines.setdefault(name, []).append(g)
     for name, gs in lines.items():
         gs = sorted(gs, key=lambda g: g["actions"]["mean"])
@@ -108,6 +118,14 @@ def success_vs_actions(fig, groups: list[dict], keys: list[str]) -> None:
             [100 * (g["ci"][1] - g["success_rate"]) for g in gs],
         ]
         ax.errorbar(xs, ys, yerr=err, marker="o", capsize=3, label=name or None)
+        if annotate:
+            for g, x, y in zip(gs, xs, ys, strict=True):
+                value = g["label"].get(annotate)
+                if value is not None:
+                    ax.annotate(
+                        _label(value), (x, y), textcoords="offset points", xytext=(4, 4),
+                        fontsize="x-small",
+                    )  # fmt: skip
     ax.set_xlabel("mean number of actions")
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 105)
