@@ -227,13 +227,13 @@ def test_the_tactile_papers_figures_from_one_folder_of_runs(tmp_path):
         for g in section.data["groups"]
         if g["label"]["object"] == "drill" and g["label"]["uncertainty"] == "high"
     }
-    # rrg-goal at 0.9: the Figure-8 run and the Figure-9 run pool (2 + 2 trials)
-    assert groups[("rrg-goal", None, 0.9)]["n"] == 4
+    # at 0.9 the Figure-8 run and the Figure-9 run pool (2 + 2 trials), rrg-goal's too
+    assert groups[("rrg-goal", None, 0.9)]["n"] == groups[("rrg-info", 2, 0.9)]["n"] == 4
     for (strategy, depth), (few, many) in fig9.items():
         lo, hi = groups[(strategy, depth, 0.5)], groups[(strategy, depth, 0.9)]
         assert lo["success_rate"] == 0.5 and hi["success_rate"] == 1.0
         assert lo["actions"]["mean"] == few
-        if strategy != "rrg-goal":  # (rrg-goal's 0.9 pools the Figure-8 run's trials)
+        if depth == 1:  # (the others' 0.9 pools the Figure-8 run's trials)
             assert hi["actions"]["mean"] == many
     # each line runs through its targets: x mean actions, y success rate (%)
     xs, ys = lines["strategy=rrg-info, depth=1"].get_data()
