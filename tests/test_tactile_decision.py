@@ -245,3 +245,32 @@ def test_the_update_s_sensor_sigma_sets_how_sharp_the_clusters_are():
     assert (blunt.labels == sharp.labels).all()  # the same clusters, less certain
     assert blunt.top_prob[:, 0].mean() < sharp.top_prob[:, 0].mean() - 0.1
     assert (blunt.top_prob.sum(axis=1) <= 1 + 1e-6).all()
+
+
+def test_the_space_kept_on_disk_is_the_one_built_and_follows_its_inputs(tmp_path):
+    from manipcli.tactile.observation_space import cached_build
+
+    ctx, belief = strategy_context({"goal": _xy, "info": _x})
+    sigma = (0.02, 0.02, 0.2)
+    built = build(ctx.tables, belief, sigma=sigma)
+    first = cached_build(tmp_path, ctx.tables, belief, sigma=sigma)
+    (kept,) = tmp_path.glob("space-*.npz")
+    again = cached_build(tmp_path, ctx.tables, belief, sigma=sigma)  # read from the file
+    for space in (first, again):
+        assert sorted(space) == sorted(built)
+        for name, b in built.items():
+            r = space[name]
+            for a in ("labels", "group", "representative", "top_cluster", "top_prob"):
+                assert np.array_equal(getattr(r, a), getattr(b, a)) and r.info == b.info
+            assert r.grid == b.grid and r.n_groups == b.n_groups
+    # another initial uncertainty is another space, in another file
+    other = cached_build(tmp_path, ctx.tables, belief, sigma=(0.01, 0.01, 0.1))
+    assert len(list(tmp_path.glob("space-*.npz"))) == 2
+    assert not np.array_equal(other["goal"].top_prob, built["goal"].top_prob) or (
+        other["goal"].info != built["goal"].info
+    )
+    # a file that does not hold what its name says is rebuilt, not trusted
+    kept.write_bytes(b"not a space")
+    assert np.array_equal(
+        cached_build(tmp_path, ctx.tables, belief, sigma=sigma)["goal"].labels, built["goal"].labels
+    )

@@ -22,7 +22,8 @@ relative to the object's true pose as the fingers start closing), ``"dropped"`` 
 lifted but the object did not come along or fell).
 
 The payload is plain data (``trial_payload``) so the function runs in any worker; each
-process keeps the loaded tables and decision context of the last few set-ups.
+process keeps the loaded tables and decision context of the last few set-ups; the reduced
+observation space is kept on disk beside the tables (``observation_space.cached_build``).
 """
 
 from __future__ import annotations
@@ -132,7 +133,7 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     from manipcli.tactile.episode import grid_observation_params
     from manipcli.tactile.grid import GridSpec
     from manipcli.tactile.likelihood import ObservationParams, sdf_sampler
-    from manipcli.tactile.observation_space import build as build_space
+    from manipcli.tactile.observation_space import cached_build
     from manipcli.tactile.table import ObservationTable
     from manipcli.tactile.wrt import load_wrts
 
@@ -153,7 +154,13 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     params = BeliefParams(observation)
     goal_region = GoalRegion(**p["goal_region"])
     sdf = sdf_sampler(model.sdf())
-    space = build_space(tables, belief0, sigma=tuple(p["sigma"]), observation=params.observation)
+    space = cached_build(
+        Path(next(iter(p["tables"].values()))).parent,
+        tables,
+        belief0,
+        sigma=tuple(p["sigma"]),
+        observation=params.observation,
+    )
     ctx = DecisionContext(
         wrts=wrts,
         tables=tables,

@@ -58,6 +58,7 @@ __all__ = [
     "ClusterParams",
     "ReducedObservations",
     "build",
+    "cached_build",
     "cluster_likelihood",
     "cluster_table",
     "reference_sigmas",
@@ -433,3 +434,87 @@ def build(
             },
         )
     return out
+
+
+# ---------------------------------------------------------------- cache on disk
+
+
+def _space_key(
+    tables: Mapping[str, Any], initial_belief: Any, params: ClusterParams, sigma, observation
+) -> str:
+    """sha256 over everything ``build`` reads: the tables' input hashes, the initial
+    belief, the parameters and the source of this module and of the lookahead (so a
+    changed algorithm never meets an old cache)."""
+    import hashlib
+    import json
+    from pathlib import Path
+
+    from manipcli.tactile import lookahead
+
+    h = hashlib.sha256()
+    for module in (__file__, lookahead.__file__):
+        h.update(Path(module).read_bytes())
+    g = initial_belief.grid
+    doc = {
+        "tables": sorted((name, str(t.input_hash)) for name, t in tables.items()),
+        "grid": [list(g.n), list(g.step), float(g.theta_period)],
+        "origin": [float(v) for v in initial_belief.origin],
+        "sigma": None if sigma is None else [float(v) for v in sigma],
+        "params": dataclasses.asdict(params),
+        "observation": None
+        if observation is None
+        else [dict(observation.sigma_position), dict(observation.sigma_angle)],
+    }
+    h.update(json.dumps(doc, sort_keys=True, default=str).encode())
+    p = np.ascontiguousarray(initial_belief.p)
+    h.update(str(p.dtype).encode() + str(p.shape).encode() + p.tobytes())
+    return h.hexdigest()
+
+
+_ARRAYS = ("labels", "group", "representative", "top_cluster", "top_prob")
+
+
+def cached_build(
+    folder: Any,
+    tables: Mapping[str, Any],
+    initial_belief: Any,
+    params: ClusterParams | None = None,
+    sigma: Sequence[float] | None = None,
+    observation: Any = None,
+) -> dict[str, ReducedObservations]:
+    """``build``, kept in ``folder`` as ``space-<key>.npz`` (no pickles) and read from
+    there while nothing it depends on changes (``_space_key``): every worker of every run
+    on the same tables and initial belief builds it once between them."""
+    import json
+    from pathlib import Path
+
+    from manipcli import atomic
+
+    params = params or ClusterParams()
+    key = _space_key(tables, initial_belief, params, sigma, observation)
+    path = Path(folder) / f"space-{key[:20]}.npz"
+    if path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if str(z["key"]) == key:
+                    return {
+                        name: ReducedObservations(
+                            wrt=name,
+                            grid=tables[name].grid,
+                            **{a: z[f"{name}/{a}"] for a in _ARRAYS},
+                            info=json.loads(str(z[f"{name}/info"])),
+                        )
+                        for name in sorted(tables)
+                    }
+        except (OSError, KeyError, ValueError):
+            pass  # unreadable or another build's: build it again
+    space = build(tables, initial_belief, params, sigma, observation=observation)
+    arrays: dict[str, np.ndarray] = {"key": np.array(key)}
+    for name, r in space.items():
+        for a in _ARRAYS:
+            arrays[f"{name}/{a}"] = getattr(r, a)
+        arrays[f"{name}/info"] = np.array(json.dumps(r.info))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic.replacing(path, "wb") as fh:
+        np.savez(fh, **arrays)
+    return space
