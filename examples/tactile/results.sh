@@ -20,7 +20,7 @@
 # their inputs do not change); a machine shared with other jobs takes longer.
 #
 # Subsets (e.g. a smoke run): OBJECTS="box drill" (default: all ten), FIG9=0 skips Figure
-# 9's drill conditions, MESH=0 the mesh object. Runs go to runs/tactile-results/ in the
+# 9's drill conditions (FIG9_TRIALS=N runs them with N trials), MESH=0 the mesh object. Runs go to runs/tactile-results/ in the
 # repository (kept between invocations: with RESUME=1 conditions whose run finished are
 # skipped).
 #
@@ -44,7 +44,7 @@ cd "$repo"
 run() {  # run NAME ARGS...: one condition, skipped if RESUME=1 and its marker exists
   local name="$1"; shift
   if [[ "${RESUME:-0}" == 1 && -f "$out/.done-$name" ]]; then return; fi
-  manip simulate-tactile "$@" --trials "$trials" --workers "$workers" --runs-dir "$out" -q
+  manip simulate-tactile "$@" --trials "${n:-$trials}" --workers "$workers" --runs-dir "$out" -q
   touch "$out/.done-$name"
 }
 
@@ -59,6 +59,7 @@ for object in "${objects[@]}"; do
 done
 
 if [[ "${FIG9:-1}" == 1 ]]; then
+  n="${FIG9_TRIALS:-$trials}"
   for target in 0.1 0.3 0.5 0.7 0.9; do
     run "drill-goal-$target" --object drill --strategy rrg-goal --uncertainty high \
       --target-success "$target"
@@ -69,6 +70,7 @@ if [[ "${FIG9:-1}" == 1 ]]; then
     run "drill-entropy-$target" --object drill --strategy rrg-info-entropy --depth 1 \
       --uncertainty high --target-success "$target"
   done
+  unset n
 fi
 
 write_prism_obj() {  # write_prism_obj FILE HEIGHT X1 Y1 X2 Y2 ...: a prism over a CCW polygon (m)
