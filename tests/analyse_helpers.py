@@ -122,6 +122,7 @@ def tactile_run(
     uncertainty: str = "high",
     depth: int | None = None,
     actions: list[int] | None = None,
+    trials: int | None = None,
 ) -> Path:
     """A simulate-tactile-like run: trials with success, actions, selection times, beliefs.
 
@@ -130,7 +131,10 @@ def tactile_run(
     rng = np.random.default_rng(seed)
     config = {
         "seed": seed,
-        "tactile": {"grid": "9x9x5", "simulate": {"target_success": target}},
+        "tactile": {
+            "grid": "9x9x5",
+            "simulate": {"target_success": target, **({"trials": trials} if trials else {})},
+        },
         "runs": {"dir": "runs"},
     }
     argv = ["--object", obj, "--strategy", strategy, "--uncertainty", uncertainty]

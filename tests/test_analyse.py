@@ -199,8 +199,15 @@ def test_the_tactile_papers_figures_from_one_folder_of_runs(tmp_path):
     fig9 = {("rrg-goal", None): (4, 8), ("rrg-info", 1): (3, 6), ("rrg-info", 2): (2, 4)}
     for (strategy, depth), (few, many) in fig9.items():
         for target, n_actions, ok in ((0.5, few, [True, False]), (0.9, many, [True] * 2)):
-            tactile_run(
-                runs, strategy, ok, next(seed), target, depth=depth, actions=[n_actions] * 2
+            tactile_run(  # with its own trial count, as FIG9_TRIALS gives: still pooled
+                runs,
+                strategy,
+                ok,
+                next(seed),
+                target,
+                depth=depth,
+                actions=[n_actions] * 2,
+                trials=50,
             )
     (section,) = analyse(load_runs([str(runs)]), Options(confidence=0.9))
     by_name = {f.name: f for f in section.figures}

@@ -44,6 +44,13 @@ class SimulateTactile(TrialKind):
     commands = ("simulate-tactile",)
     conditions = ("object", "strategy", "depth", "uncertainty", "target_success", "hand")
     config_section = "tactile.simulate."
+    #: how many trials a run has, and whether it drew beliefs, define no condition (the
+    #: results script runs Figure 9 with its own trial count: its groups still pool)
+    ignored_config = (
+        *TrialKind.ignored_config,
+        "tactile.simulate.trials",
+        "tactile.simulate.snapshots",
+    )
 
     def _run_condition(self, params: dict[str, Any], key: str) -> tuple[bool, Any]:
         if key == "depth":  # only a strategy's own (trial field strategy_config.depth)
