@@ -119,3 +119,91 @@ def test_planner_solves_a_panda_pregrasp_query(cls):
     d = plan.tuple.T_grasp[:3, 3] - plan.tuple.T_pregrasp[:3, 3]
     assert d[0] > 0  # the hand moves against the belt's motion (−x) or across it
     assert plan.d_pregrasp > 0 and 0 < plan.d_grasp < plan.traj_g.duration
+
+
+def _far_arm(planner=None):
+    layout = ConveyorLayout()
+    site = layout.arms[0]
+    arm = ArmPlanner(
+        site.T_world_base,
+        layout.arm_obstacles(site),
+        planner or OmplPlanner(),
+        time_limit=2.0,
+        drop_point=site.drop_point,
+        place_obstacles=layout.arm_place_obstacles(site),
+    )
+    return layout, site, arm
+
+
+def test_a_descending_grasp_follows_the_moving_object():
+    """Top-down shoe grasps: the hand comes down with the object, not on its upstream part."""
+    layout, site, arm = _far_arm()
+    grasps = load_database(REPO / "grasps" / "shoe.toml").for_hand("parallel-jaw")
+    v = np.array([-0.33, 0.0])
+    # the shoe lengthwise on the belt: grasps closing across it exist (collar side wall)
+    arrival = predict_arrival(
+        0.9, 0.0, 0.0, v[0], v[1], 0.0, site.workspace_centre, direction=layout.direction
+    )
+    plan, info = arm.plan_pick(arrival, grasps, 1, layout.belt_height, np.random.default_rng(0))
+    assert plan is not None, info
+    T_pre, T_g = plan.tuple.T_pregrasp, plan.tuple.T_grasp
+    assert T_g[2, 2] < -0.9  # a top-down grasp was chosen
+    # the pregrasp sits where the object-fixed pregrasp is when traj_g starts
+    d = plan.d_grasp
+    assert np.allclose(T_pre[:2, 3] - T_g[:2, 3], -v * d, atol=0.01)
+    # so relative to the moving object the hand stays near its straight descent
+    worst = 0.0
+    for t in np.linspace(0.0, d, 30):
+        q, _ = plan.traj_g.sample(t)
+        hand = arm.kinematics.fk(q)[:2, 3]
+        target = T_g[:2, 3] + v * (t - d)  # the grasp point of the object at time t
+        worst = max(worst, float(np.linalg.norm(hand - target)))
+    assert worst < 0.025  # a hand held still over the grasp point would be v·d ≈ 0.09 off
+    # and a moving object is grasped across its motion when the database allows it
+    assert info["grasp_counts"]["across"] >= 1
+    assert abs(T_g[:2, 1] @ (v / np.linalg.norm(v))) <= 0.5
+
+
+def test_grasps_prefer_a_base_turn_to_the_bin():
+    """Every tuple sent to the planner lets the base joint turn the hand over the bin."""
+    layout, site, arm = _far_arm()
+    grasps = load_database(REPO / "grasps" / "candlestick.toml").for_hand("parallel-jaw")
+    arrival = predict_arrival(
+        0.9, 0.0, 0.3, -0.33, 0.0, 0.0, site.workspace_centre, direction=layout.direction
+    )
+    tuples, counts = arm.grasp_set(arrival, grasps, 0, layout.belt_height)
+    assert tuples and counts["turnable"] >= 1
+    assert all(arm.base_turn_reaches_bin(g.q_postgrasp) for g in tuples)
+    # a postgrasp with the upper arm rolled over (a dynamic pick that found no upright
+    # way to the bin): the hand is over the belt, but the base joint lacks the range
+    q = np.array([1.6552, -1.3932, -1.7624, -2.0493, 0.0418, 2.1763, -0.9757])
+    assert abs(arm.kinematics.fk(q)[1, 3]) < 0.1
+    assert not arm.base_turn_reaches_bin(q)
+
+
+def test_cartesian_line_keeps_the_hand_on_the_line():
+    layout, site, arm = _far_arm()
+    q0 = panda.ik(
+        _pose(site.workspace_centre + [0.0, 0.0, 0.2]), panda.WAIT, site.T_world_base
+    )
+    assert q0 is not None
+    T0 = arm.kinematics.fk(q0)
+    T1 = T0.copy()
+    T1[:3, 3] += [0.1, 0.12, 0.06]
+    path = arm.cartesian_line(q0, T1, tolerance=0.003)
+    assert path is not None and np.allclose(path[0], q0)
+    assert np.allclose(arm.kinematics.fk(path[-1])[:3, 3], T1[:3, 3], atol=1e-3)
+    a, b = T0[:3, 3], T1[:3, 3]
+    u = (b - a) / np.linalg.norm(b - a)
+    for qa, qb in zip(path[:-1], path[1:], strict=True):
+        for s in np.linspace(0, 1, 9):
+            x = arm.kinematics.fk(qa + (qb - qa) * s)[:3, 3]
+            off = (x - a) - ((x - a) @ u) * u
+            assert np.linalg.norm(off) < 0.004
+
+
+def _pose(p):
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # pointing down
+    T[:3, 3] = p
+    return T

@@ -140,6 +140,21 @@ def head_on(T_pregrasp: np.ndarray, T_grasp: np.ndarray, velocity: np.ndarray) -
     return float(-(d[:2] / n) @ (v / speed))
 
 
+def descends(T_pregrasp: np.ndarray, T_grasp: np.ndarray, limit: float = 0.5) -> bool:
+    """Whether the pregrasp → grasp motion points downwards (more than ``limit`` of it)."""
+    d = T_grasp[:3, 3] - T_pregrasp[:3, 3]
+    n = float(np.linalg.norm(d))
+    return n > 1e-9 and float(d[2]) / n < -limit
+
+
+def follow_pregrasp(T_pregrasp: np.ndarray, velocity: np.ndarray, lead: float) -> np.ndarray:
+    """The pregrasp moved back along the object's motion by ``lead`` seconds of it: where
+    the object-fixed pregrasp is ``lead`` before the object reaches its predicted pose."""
+    T = np.array(T_pregrasp, dtype=float, copy=True)
+    T[:2, 3] -= np.asarray(velocity, dtype=float)[:2] * float(lead)
+    return T
+
+
 def candidate_poses(
     grasps: Sequence[Grasp], T_world_obj: np.ndarray, turns: Sequence[float]
 ) -> list[tuple[Grasp, float, np.ndarray, np.ndarray]]:
@@ -165,6 +180,7 @@ def feasible_grasps(
     q_wait: np.ndarray,
     chase_angle: float,
     max_tuples: int = 24,
+    duration: Callable[[np.ndarray, np.ndarray], float] | None = None,
 ) -> tuple[list[GraspTuple], dict[str, int]]:
     """X_pg: the tuples passing the chase filter and IK (pregrasp, grasp, a postgrasp lift).
 
@@ -172,6 +188,12 @@ def feasible_grasps(
     collision. The pregrasp is solved from the waiting configuration, the grasp from the
     pregrasp (so the grasp motion is short), the lifts from the grasp, highest first.
     Returns the tuples and counts of rejections by reason.
+
+    ``duration(q_pregrasp, q_grasp) -> s``: the timed pregrasp → grasp motion. Given, a
+    descending approach to a moving object *follows* it: the pregrasp is put where the
+    object's pregrasp will be when the grasp motion starts (``follow_pregrasp``), so the
+    hand comes down on the part it grasps instead of on the part that is under the grasp
+    pose while the object is still upstream.
     """
     counts = {"candidates": len(candidates), "chase": 0, "blocked": 0, "ik": 0, "feasible": 0}
     out: list[GraspTuple] = []
@@ -189,6 +211,14 @@ def feasible_grasps(
             continue
         q_pre = ik(T_pre, q_wait)
         q_grasp = None if q_pre is None else ik(T_grasp, q_pre)
+        if duration is not None and q_grasp is not None and descends(T_pre, T_grasp):
+            T_still = T_pre
+            for _ in range(2):  # the lead changes the motion's duration a little
+                T_f = follow_pregrasp(T_still, velocity, duration(q_pre, q_grasp))
+                q_f = ik(T_f, q_pre)
+                if q_f is None:
+                    break
+                T_pre, q_pre = T_f, q_f
         if q_pre is None or q_grasp is None or np.max(np.abs(q_grasp - q_pre)) > 1.2:
             counts["ik"] += 1
             continue

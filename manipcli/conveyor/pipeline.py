@@ -41,6 +41,11 @@ from manipcli.grasps.database import Grasp
 from manipcli.transforms import rot_z
 
 
+#: |cos| of the closing axis against the belt direction below which a grasp of a moving
+#: object counts as "across its motion" (preferred when there is one)
+ACROSS_MOTION = 0.5
+
+
 class ArmKinematics:
     """FK and limit-respecting IK of one Panda at ``T_world_base``, for planners.
 
@@ -198,14 +203,54 @@ class ArmPlanner:
             return -(float(a[:2] @ out) - 0.5 * float(a[2]))
 
         cands.sort(key=natural)
-        return feasible_grasps(
+        tuples, counts = feasible_grasps(
             cands,
             arrival.velocity,
             self._ik_for_grasp,
             self.q_wait,
             self.chase_angle,
-            self.max_tuples,
+            2 * self.max_tuples,
+            duration=self._grasp_duration if arrival.t_pred is not None else None,
         )
+        # the place motion turns the base joint from the postgrasp to the bin (upright by
+        # construction); a tuple whose arm configuration leaves the base joint too little
+        # range for that turn has only long detours to the bin, if any: prefer the others
+        turnable = [g for g in tuples if self.base_turn_reaches_bin(g.q_postgrasp)]
+        counts["turnable"] = len(turnable)
+        tuples = turnable or tuples
+        # a moving object is best grasped across its motion: fingers straddling a part
+        # along the belt direction keep their clearance when the object arrives a little
+        # early or late (timing errors are along the motion; a finger closing along it
+        # lands on the part, or has to drop into a hole exactly in time)
+        if arrival.t_pred is not None:
+            v = np.asarray(arrival.velocity, dtype=float)[:2]
+            v = v / max(float(np.linalg.norm(v)), 1e-9)
+            across = [g for g in tuples if abs(float(g.T_grasp[:2, 1] @ v)) <= ACROSS_MOTION]
+            counts["across"] = len(across)
+            tuples = across or tuples
+        return tuples[: self.max_tuples], counts
+
+    def _grasp_duration(self, q_pregrasp: np.ndarray, q_grasp: np.ndarray) -> float:
+        """Duration of the timed pregrasp → grasp motion (s), as ``plan_pick`` times it."""
+        return time_parameterize(np.array([q_pregrasp, q_grasp]), self.speed_scale).duration
+
+    def base_turn_reaches_bin(self, q_post: np.ndarray) -> bool:
+        """Whether turning the base joint the short way from ``q_post`` puts the hand over
+        this arm's bin (within ``drop_radius`` of the drop point) inside the joint's range."""
+        if self.drop_point is None:
+            return True
+        T0 = panda.fk(q_post, self.T_world_base)
+        base = self.T_world_base[:3, 3]
+        drop = np.asarray(self.drop_point, dtype=float)
+        a0 = np.arctan2(T0[1, 3] - base[1], T0[0, 3] - base[0])
+        a1 = np.arctan2(drop[1] - base[1], drop[0] - base[0])
+        turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+        q = np.asarray(q_post, dtype=float).copy()
+        q[0] += turn
+        if not panda.LOWER[0] + 0.01 <= q[0] <= panda.UPPER[0] - 0.01:
+            return False
+        hand = panda.fk(q, self.T_world_base)[:2, 3]
+        return bool(np.linalg.norm(hand - drop[:2]) <= self.drop_radius)
 
     def plan_pick(
         self,
@@ -430,8 +475,48 @@ class ArmPlanner:
                     return q
         return None
 
-    def retreat(self, q: np.ndarray, distance: float, up: float = 0.0) -> TimedTrajectory | None:
-        """The hand back along its (horizontal) approach by ``distance``, then ``up``; or None."""
+    def cartesian_line(
+        self, q_from: np.ndarray, T_to: np.ndarray, tolerance: float = 0.003, depth: int = 5
+    ) -> np.ndarray | None:
+        """(k, 7) joints whose joint-space segments keep the hand within ``tolerance`` (m) of
+        the straight line from its pose at ``q_from`` to ``T_to`` (same orientation), by
+        bisection: as few waypoints as the arm's curvature needs; None without IK."""
+        q_from = np.asarray(q_from, dtype=float)
+        Ta = panda.fk(q_from, self.T_world_base)
+        q_to = panda.ik(T_to, q_from, self.T_world_base, max_iterations=100)
+        if q_to is None or np.max(np.abs(q_to - q_from)) > 1.0:
+            return None
+
+        def between(qa, qb, pa, pb, d):
+            bad = False
+            for u in (0.25, 0.5, 0.75):
+                x = panda.fk(qa + (qb - qa) * u, self.T_world_base)[:3, 3]
+                if np.linalg.norm(x - (pa + (pb - pa) * u)) > tolerance:
+                    bad = True
+                    break
+            if not bad:
+                return [qb]
+            if d == 0:
+                return None
+            T = T_to.copy()
+            T[:3, :3] = Ta[:3, :3]
+            pm = 0.5 * (pa + pb)
+            T[:3, 3] = pm
+            qm = panda.ik(T, 0.5 * (qa + qb), self.T_world_base, max_iterations=100)
+            if qm is None:
+                return None
+            left = between(qa, qm, pa, pm, d - 1)
+            right = None if left is None else between(qm, qb, pm, pb, d - 1)
+            return None if right is None else left + right
+
+        rest = between(q_from, q_to, Ta[:3, 3], np.asarray(T_to)[:3, 3], depth)
+        return None if rest is None else np.array([q_from, *rest])
+
+    def retreat(
+        self, q: np.ndarray, distance: float, up: float = 0.0, rise: float = 0.0
+    ) -> TimedTrajectory | None:
+        """The hand back along its (horizontal) approach by ``distance`` (rising ``rise`` on
+        the way: the forearm clears the bin's rim), then ``up``; or None."""
         q = np.asarray(q, dtype=float)
         T = panda.fk(q, self.T_world_base)
         # back out horizontally: a tilted approach would lift a drip pan or a handle
@@ -441,15 +526,20 @@ class ArmPlanner:
         n = float(np.linalg.norm(back))
         if n > 1e-6:
             T[:3, 3] -= distance * back / n
+            T[2, 3] += rise
+        # straight hand lines, not joint-space lines: a joint line's hand path bows by
+        # centimetres over 10 cm and sweeps a finger into the object it just set down
         path = [q]
-        q_back = panda.ik(T, q, self.T_world_base)
-        if q_back is not None:
-            path.append(q_back)
+        if distance > 0:
+            back_path = self.cartesian_line(q, T)
+            if back_path is None:
+                return None
+            path.extend(back_path[1:])
         if up > 0:
             T[2, 3] += up
-            q_up = panda.ik(T, path[-1], self.T_world_base)
-            if q_up is not None:
-                path.append(q_up)
+            up_path = self.cartesian_line(path[-1], T)
+            if up_path is not None:
+                path.extend(up_path[1:])
         p = np.array(path)
         col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
         if len(p) < 2 or not path_valid(p, col, self.resolution):

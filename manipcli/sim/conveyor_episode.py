@@ -401,11 +401,23 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         # a candlestick's cup or a basket's handle, slides off them), then up, clear of
         # the object standing in the bin, before the return motion
         retreat = None
-        for back, up in ((0.10, 0.25), (0.05, 0.25), (0.0, 0.3)):
-            retreat = ap.retreat(arm.q(world), back, up=up)
+        # (back, rise on the way back, then up): far enough back that the fingertips clear
+        # a candlestick's drip pan before going up, rising if the forearm meets the rim
+        for back, rise, up in (
+            (0.10, 0.0, 0.25),
+            (0.10, 0.03, 0.25),
+            (0.08, 0.03, 0.25),
+            (0.10, 0.06, 0.22),
+            (0.10, 0.10, 0.2),
+            (0.08, 0.08, 0.2),
+            (0.06, 0.02, 0.25),
+            (0.05, 0.0, 0.25),
+            (0.0, 0.0, 0.3),
+        ):
+            retreat = ap.retreat(arm.q(world), back, up=up, rise=rise)
             if retreat is not None:
                 break
-        rec["release"]["retreat"] = retreat is not None
+        rec["release"]["retreat"] = None if retreat is None else [back, rise, up]
         rec["release"]["fingers"] = arm.finger_positions(world).tolist()
         rec["release"]["after_open"] = np.round(world.body_pose(body)[:3, 3], 4).tolist()
         if retreat is not None:
