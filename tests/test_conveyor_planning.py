@@ -172,7 +172,7 @@ def test_grasps_prefer_a_base_turn_to_the_bin():
         0.9, 0.0, 0.3, -0.33, 0.0, 0.0, site.workspace_centre, direction=layout.direction
     )
     tuples, counts = arm.grasp_set(arrival, grasps, 0, layout.belt_height)
-    assert tuples and counts["turnable"] >= 1
+    assert tuples and counts["preferred"] >= 1
     assert all(arm.base_turn_reaches_bin(g.q_postgrasp) for g in tuples)
     # a postgrasp with the upper arm rolled over (a dynamic pick that found no upright
     # way to the bin): the hand is over the belt, but the base joint lacks the range

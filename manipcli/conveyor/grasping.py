@@ -181,6 +181,7 @@ def feasible_grasps(
     chase_angle: float,
     max_tuples: int = 24,
     duration: Callable[[np.ndarray, np.ndarray], float] | None = None,
+    prefer: Callable[[GraspTuple], bool] | None = None,
 ) -> tuple[list[GraspTuple], dict[str, int]]:
     """X_pg: the tuples passing the chase filter and IK (pregrasp, grasp, a postgrasp lift).
 
@@ -194,11 +195,16 @@ def feasible_grasps(
     object's pregrasp will be when the grasp motion starts (``follow_pregrasp``), so the
     hand comes down on the part it grasps instead of on the part that is under the grasp
     pose while the object is still upstream.
+
+    ``prefer(tuple) -> bool``: when given, up to ``max_tuples`` preferred tuples are
+    collected (at most twice as many tuples are solved) and returned if there is one;
+    otherwise the first ``max_tuples`` feasible ones. ``counts["preferred"]`` says how many.
     """
     counts = {"candidates": len(candidates), "chase": 0, "blocked": 0, "ik": 0, "feasible": 0}
     out: list[GraspTuple] = []
+    preferred: list[GraspTuple] = []
     for g, turn, T_pre, T_grasp in candidates:
-        if len(out) >= max_tuples:
+        if len(preferred) >= max_tuples or len(out) >= (max_tuples if prefer is None else 2 * max_tuples):
             break
         if is_chase(T_pre, T_grasp, velocity, chase_angle):
             counts["chase"] += 1
@@ -234,6 +240,12 @@ def feasible_grasps(
         if post is None:
             counts["ik"] += 1
             continue
-        out.append(GraspTuple(g, turn, T_pre, T_grasp, post[0], q_pre, q_grasp, post[1]))
+        t = GraspTuple(g, turn, T_pre, T_grasp, post[0], q_pre, q_grasp, post[1])
+        out.append(t)
+        if prefer is not None and prefer(t):
+            preferred.append(t)
     counts["feasible"] = len(out)
-    return out, counts
+    if prefer is None:
+        return out[:max_tuples], counts
+    counts["preferred"] = len(preferred)
+    return (preferred or out)[:max_tuples], counts

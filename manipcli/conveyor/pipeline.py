@@ -155,7 +155,7 @@ class ArmPlanner:
         speed_scale: float = 1.0,
         chase_angle: float = np.deg2rad(60.0),
         upright_tolerance: float = np.deg2rad(15.0),
-        max_tuples: int = 8,
+        max_tuples: int = 6,
         resolution: float = DEFAULT_RESOLUTION,
         place_obstacles: list | None = None,
         drop_radius: float = 0.12,
@@ -202,33 +202,44 @@ class ArmPlanner:
                 return -head_on(c[2], c[3], arrival.velocity) + 0.3 * float(a[2])
             return -(float(a[:2] @ out) - 0.5 * float(a[2]))
 
-        cands.sort(key=natural)
+        # a moving object is best grasped across its motion: fingers straddling a part
+        # along the belt direction keep their clearance when the object arrives a little
+        # early or late (timing errors are along the motion; a finger closing along it
+        # lands on the part, or has to drop into a hole exactly in time). Those first; and
+        # when there are any, only those (below)
+        moving = arrival.t_pred is not None
+        v = np.asarray(arrival.velocity, dtype=float)[:2]
+        v = v / max(float(np.linalg.norm(v)), 1e-9)
+
+        def across(T_grasp: np.ndarray) -> bool:
+            return not moving or abs(float(T_grasp[:2, 1] @ v)) <= ACROSS_MOTION
+
+        cands.sort(key=lambda c: (not across(c[3]), natural(c)))
+        # the place motion turns the base joint from the postgrasp to the bin (upright by
+        # construction); a tuple whose arm configuration leaves the base joint too little
+        # range for that turn has only long detours to the bin, if any: prefer the others
+        first_across = moving and bool(cands) and across(cands[0][3])
+
+        def prefer(t: GraspTuple) -> bool:
+            if first_across and not across(t.T_grasp):
+                return False
+            return self.base_turn_reaches_bin(t.q_postgrasp)
+
         tuples, counts = feasible_grasps(
             cands,
             arrival.velocity,
             self._ik_for_grasp,
             self.q_wait,
             self.chase_angle,
-            2 * self.max_tuples,
-            duration=self._grasp_duration if arrival.t_pred is not None else None,
+            self.max_tuples,
+            duration=self._grasp_duration if moving else None,
+            prefer=prefer,
         )
-        # the place motion turns the base joint from the postgrasp to the bin (upright by
-        # construction); a tuple whose arm configuration leaves the base joint too little
-        # range for that turn has only long detours to the bin, if any: prefer the others
-        turnable = [g for g in tuples if self.base_turn_reaches_bin(g.q_postgrasp)]
-        counts["turnable"] = len(turnable)
-        tuples = turnable or tuples
-        # a moving object is best grasped across its motion: fingers straddling a part
-        # along the belt direction keep their clearance when the object arrives a little
-        # early or late (timing errors are along the motion; a finger closing along it
-        # lands on the part, or has to drop into a hole exactly in time)
-        if arrival.t_pred is not None:
-            v = np.asarray(arrival.velocity, dtype=float)[:2]
-            v = v / max(float(np.linalg.norm(v)), 1e-9)
-            across = [g for g in tuples if abs(float(g.T_grasp[:2, 1] @ v)) <= ACROSS_MOTION]
-            counts["across"] = len(across)
-            tuples = across or tuples
-        return tuples[: self.max_tuples], counts
+        if moving:
+            counts["across"] = sum(across(t.T_grasp) for t in tuples)
+            if counts["across"]:
+                tuples = [t for t in tuples if across(t.T_grasp)]
+        return tuples, counts
 
     def _grasp_duration(self, q_pregrasp: np.ndarray, q_grasp: np.ndarray) -> float:
         """Duration of the timed pregrasp → grasp motion (s), as ``plan_pick`` times it."""
@@ -370,6 +381,12 @@ class ArmPlanner:
                 p = np.vstack([lead, q_turn[None]])
                 # then down into the bin, as low as reachable (set down, not thrown in)
                 down = self._descend(q_turn, drop[2], is_valid)
+                # as low as the open hand can still back out from (a forearm reaching
+                # over the rim meets it when the hand backs out low in the bin), but at
+                # most ``max_drop`` higher than it can go: a candlestick dropped further
+                # catches its drip pan on the open fingers
+                k = self._release_index(down)
+                down = down[: k + 1]
                 if len(down) > 1:
                     p = np.vstack([lead, shortcut(down, is_valid, self.resolution)])
                     info["method"] += ", down"
@@ -418,6 +435,19 @@ class ArmPlanner:
             path = shortcut(result.path, is_valid, self.resolution)
         info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
         return time_parameterize(path, self.speed_scale), info
+
+    def _release_index(self, down: np.ndarray, max_drop: float = 0.08) -> int:
+        """Index of the lowest configuration of a descent ``down`` (k, 7) from which the
+        open hand can back out (``retreat`` 10 cm, rising as much), no more than
+        ``max_drop`` (m) above the lowest; the lowest if there is none."""
+        last = len(down) - 1
+        z = [panda.fk(q, self.T_world_base)[2, 3] for q in down]
+        for k in range(last, 0, -1):
+            if z[k] - z[last] > max_drop:
+                break
+            if self.retreat(down[k], 0.10, rise=0.10) is not None:
+                return k
+        return last
 
     def _descend(self, q: np.ndarray, z_target: float, is_valid, step: float = 0.04) -> np.ndarray:
         """(k, 7) joints moving the hand straight down (or up) from ``q`` in ``step`` steps
@@ -524,7 +554,9 @@ class ArmPlanner:
         back = T[:3, 2].copy()
         back[2] = 0.0
         n = float(np.linalg.norm(back))
-        if n > 1e-6:
+        if n < 0.5:  # a descending approach backs out upwards: the ``up`` part
+            distance = 0.0
+        if distance > 0:
             T[:3, 3] -= distance * back / n
             T[2, 3] += rise
         # straight hand lines, not joint-space lines: a joint line's hand path bows by
