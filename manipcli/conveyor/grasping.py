@@ -182,6 +182,7 @@ def feasible_grasps(
     max_tuples: int = 24,
     duration: Callable[[np.ndarray, np.ndarray], float] | None = None,
     prefer: Callable[[GraspTuple], bool] | None = None,
+    deadline: float | None = None,
 ) -> tuple[list[GraspTuple], dict[str, int]]:
     """X_pg: the tuples passing the chase filter and IK (pregrasp, grasp, a postgrasp lift).
 
@@ -199,12 +200,22 @@ def feasible_grasps(
     ``prefer(tuple) -> bool``: when given, up to ``max_tuples`` preferred tuples are
     collected (at most twice as many tuples are solved) and returned if there is one;
     otherwise the first ``max_tuples`` feasible ones. ``counts["preferred"]`` says how many.
+
+    ``deadline`` (``time.perf_counter()`` seconds): once passed, no further candidate is
+    solved if a tuple has been found (the belt does not wait; ``counts["stopped"]``).
     """
+    import time
+
     counts = {"candidates": len(candidates), "chase": 0, "blocked": 0, "ik": 0, "feasible": 0}
     out: list[GraspTuple] = []
     preferred: list[GraspTuple] = []
     for g, turn, T_pre, T_grasp in candidates:
-        if len(preferred) >= max_tuples or len(out) >= (max_tuples if prefer is None else 2 * max_tuples):
+        if len(preferred) >= max_tuples or len(out) >= (
+            max_tuples if prefer is None else 2 * max_tuples
+        ):
+            break
+        if deadline is not None and out and time.perf_counter() > deadline:
+            counts["stopped"] = 1
             break
         if is_chase(T_pre, T_grasp, velocity, chase_angle):
             counts["chase"] += 1

@@ -186,9 +186,15 @@ class ArmPlanner:
         return q if self.grasp_collision.is_valid(q) else None
 
     def grasp_set(
-        self, arrival: Arrival, grasps: list[Grasp], symmetry_order: int, z: float
+        self,
+        arrival: Arrival,
+        grasps: list[Grasp],
+        symmetry_order: int,
+        z: float,
+        deadline: float | None = None,
     ) -> tuple[list[GraspTuple], dict[str, int]]:
-        """X_pg for a predicted arrival (object frame on the surface at height ``z``)."""
+        """X_pg for a predicted arrival (object frame on the surface at height ``z``);
+        ``deadline`` (``time.perf_counter()``): stop solving tuples then, if one is found."""
         cands = candidate_poses(grasps, arrival.T_world_obj(z), symmetry_turns(symmetry_order))
         # most promising first: a moving object is best met head on (it runs into the
         # open hand); a static one approached reaching away from the base, from above
@@ -234,6 +240,7 @@ class ArmPlanner:
             self.max_tuples,
             duration=self._grasp_duration if moving else None,
             prefer=prefer,
+            deadline=deadline,
         )
         if moving:
             counts["across"] = sum(across(t.T_grasp) for t in tuples)
@@ -271,11 +278,16 @@ class ArmPlanner:
         z: float,
         rng: np.random.Generator,
         q_start: np.ndarray | None = None,
+        grasp_budget: float | None = None,
     ) -> tuple[PickPlan | None, dict[str, Any]]:
-        """traj_p and traj_g for the object, or None; info holds timings (ms) and counts."""
+        """traj_p and traj_g for the object, or None; info holds timings (ms) and counts.
+
+        ``grasp_budget`` (s of wall time): how long grasp selection may take before it
+        settles for the tuples found (a moving object's time is short)."""
         t0 = time.perf_counter()
         start = self.q_wait if q_start is None else np.asarray(q_start, dtype=float)
-        tuples, counts = self.grasp_set(arrival, grasps, symmetry_order, z)
+        deadline = None if grasp_budget is None else t0 + max(float(grasp_budget), 0.0)
+        tuples, counts = self.grasp_set(arrival, grasps, symmetry_order, z, deadline)
         t1 = time.perf_counter()
         info: dict[str, Any] = {"grasp_counts": counts, "grasp_ms": 1e3 * (t1 - t0)}
         # the pregrasp must also be clear of the belt with the planner's margin

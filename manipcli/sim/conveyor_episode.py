@@ -33,6 +33,10 @@ import numpy as np
 
 from manipcli.executors.trials import Trial
 
+#: the shortest pregrasp + grasp motion of the arms (s; ruckig at the Panda's limits gives
+#: 1.0–1.8 s from the waiting configuration to a grasp on the belt)
+MIN_MOTION = 0.9
+
 CAUSES = ("not_detected", "no_plan_in_time", "missed_or_fumbled", "dropped", "bounced")
 
 
@@ -239,11 +243,23 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                     min_speed=0.1 if mode == "static" else 0.02,
                     direction=layout.direction,
                 )
-                if arrival.t_pred is not None and arrival.t_pred < t_now + 0.2:
-                    continue  # already passing this arm
+                if arrival.t_pred is not None and arrival.t_pred < t_now + MIN_MOTION:
+                    continue  # passing this arm sooner than any motion reaches it
+                # grasp selection may take what the arrival leaves after the motions and
+                # the planner's time limit (it stops then with the tuples it has)
+                budget = (
+                    None
+                    if arrival.t_pred is None
+                    else arrival.t_pred - t_now - MIN_MOTION - cfg.planning_time
+                )
                 w1 = time.perf_counter()
                 plan, info = arm_planners[k].plan_pick(
-                    arrival, grasps, model.symmetry_order, layout.belt_height, rng
+                    arrival,
+                    grasps,
+                    model.symmetry_order,
+                    layout.belt_height,
+                    rng,
+                    grasp_budget=budget,
                 )
                 t_now += max(time.perf_counter() - w1, cfg.planning_latency)
                 attempt = {
