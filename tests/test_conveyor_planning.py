@@ -207,3 +207,16 @@ def _pose(p):
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # pointing down
     T[:3, 3] = p
     return T
+
+
+def test_grasp_selection_settles_for_what_it_has_at_the_deadline():
+    """A moving object does not wait: past its deadline grasp selection stops at one tuple."""
+    layout, site, arm = _far_arm()
+    grasps = load_database(REPO / "grasps" / "candlestick.toml").for_hand("parallel-jaw")
+    arrival = predict_arrival(
+        0.9, 0.0, 0.3, -0.33, 0.0, 0.0, site.workspace_centre, direction=layout.direction
+    )
+    full, counts = arm.grasp_set(arrival, grasps, 0, layout.belt_height)
+    assert len(full) > 1 and "stopped" not in counts
+    late, counts = arm.grasp_set(arrival, grasps, 0, layout.belt_height, deadline=0.0)
+    assert len(late) == 1 and counts["stopped"] == 1
