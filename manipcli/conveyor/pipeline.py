@@ -566,7 +566,7 @@ class ArmPlanner:
         back = T[:3, 2].copy()
         back[2] = 0.0
         n = float(np.linalg.norm(back))
-        if n < 0.5:  # a descending approach backs out upwards: the ``up`` part
+        if n < 0.7:  # a steep approach (a rim grasp) backs out upwards: the ``up`` part
             distance = 0.0
         if distance > 0:
             T[:3, 3] -= distance * back / n

@@ -36,6 +36,8 @@ from manipcli.executors.trials import Trial
 #: the shortest pregrasp + grasp motion of the arms (s; ruckig at the Panda's limits gives
 #: 1.0–1.8 s from the waiting configuration to a grasp on the belt)
 MIN_MOTION = 0.9
+#: a typical one (s): what grasp selection leaves for the motions when it budgets its time
+TYPICAL_MOTION = 1.6
 
 CAUSES = ("not_detected", "no_plan_in_time", "missed_or_fumbled", "dropped", "bounced")
 
@@ -250,7 +252,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 budget = (
                     None
                     if arrival.t_pred is None
-                    else arrival.t_pred - t_now - MIN_MOTION - cfg.planning_time
+                    else arrival.t_pred - t_now - TYPICAL_MOTION - cfg.planning_time
                 )
                 w1 = time.perf_counter()
                 plan, info = arm_planners[k].plan_pick(
