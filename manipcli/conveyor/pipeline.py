@@ -41,6 +41,11 @@ from manipcli.grasps.database import Grasp
 from manipcli.transforms import rot_z
 
 
+#: |cos| of the closing axis against the belt direction below which a grasp of a moving
+#: object counts as "across its motion" (preferred when there is one)
+ACROSS_MOTION = 0.5
+
+
 class ArmKinematics:
     """FK and limit-respecting IK of one Panda at ``T_world_base``, for planners.
 
@@ -150,7 +155,7 @@ class ArmPlanner:
         speed_scale: float = 1.0,
         chase_angle: float = np.deg2rad(60.0),
         upright_tolerance: float = np.deg2rad(15.0),
-        max_tuples: int = 8,
+        max_tuples: int = 6,
         resolution: float = DEFAULT_RESOLUTION,
         place_obstacles: list | None = None,
         drop_radius: float = 0.12,
@@ -181,9 +186,15 @@ class ArmPlanner:
         return q if self.grasp_collision.is_valid(q) else None
 
     def grasp_set(
-        self, arrival: Arrival, grasps: list[Grasp], symmetry_order: int, z: float
+        self,
+        arrival: Arrival,
+        grasps: list[Grasp],
+        symmetry_order: int,
+        z: float,
+        deadline: float | None = None,
     ) -> tuple[list[GraspTuple], dict[str, int]]:
-        """X_pg for a predicted arrival (object frame on the surface at height ``z``)."""
+        """X_pg for a predicted arrival (object frame on the surface at height ``z``);
+        ``deadline`` (``time.perf_counter()``): stop solving tuples then, if one is found."""
         cands = candidate_poses(grasps, arrival.T_world_obj(z), symmetry_turns(symmetry_order))
         # most promising first: a moving object is best met head on (it runs into the
         # open hand); a static one approached reaching away from the base, from above
@@ -197,15 +208,67 @@ class ArmPlanner:
                 return -head_on(c[2], c[3], arrival.velocity) + 0.3 * float(a[2])
             return -(float(a[:2] @ out) - 0.5 * float(a[2]))
 
-        cands.sort(key=natural)
-        return feasible_grasps(
+        # a moving object is best grasped across its motion: fingers straddling a part
+        # along the belt direction keep their clearance when the object arrives a little
+        # early or late (timing errors are along the motion; a finger closing along it
+        # lands on the part, or has to drop into a hole exactly in time). Those first; and
+        # when there are any, only those (below)
+        moving = arrival.t_pred is not None
+        v = np.asarray(arrival.velocity, dtype=float)[:2]
+        v = v / max(float(np.linalg.norm(v)), 1e-9)
+
+        def across(T_grasp: np.ndarray) -> bool:
+            return not moving or abs(float(T_grasp[:2, 1] @ v)) <= ACROSS_MOTION
+
+        cands.sort(key=lambda c: (not across(c[3]), natural(c)))
+        # the place motion turns the base joint from the postgrasp to the bin (upright by
+        # construction); a tuple whose arm configuration leaves the base joint too little
+        # range for that turn has only long detours to the bin, if any: prefer the others
+        first_across = moving and bool(cands) and across(cands[0][3])
+
+        def prefer(t: GraspTuple) -> bool:
+            if first_across and not across(t.T_grasp):
+                return False
+            return self.base_turn_reaches_bin(t.q_postgrasp)
+
+        tuples, counts = feasible_grasps(
             cands,
             arrival.velocity,
             self._ik_for_grasp,
             self.q_wait,
             self.chase_angle,
             self.max_tuples,
+            duration=self._grasp_duration if moving else None,
+            prefer=prefer,
+            deadline=deadline,
         )
+        if moving:
+            counts["across"] = sum(across(t.T_grasp) for t in tuples)
+            if counts["across"]:
+                tuples = [t for t in tuples if across(t.T_grasp)]
+        return tuples, counts
+
+    def _grasp_duration(self, q_pregrasp: np.ndarray, q_grasp: np.ndarray) -> float:
+        """Duration of the timed pregrasp → grasp motion (s), as ``plan_pick`` times it."""
+        return time_parameterize(np.array([q_pregrasp, q_grasp]), self.speed_scale).duration
+
+    def base_turn_reaches_bin(self, q_post: np.ndarray) -> bool:
+        """Whether turning the base joint the short way from ``q_post`` puts the hand over
+        this arm's bin (within ``drop_radius`` of the drop point) inside the joint's range."""
+        if self.drop_point is None:
+            return True
+        T0 = panda.fk(q_post, self.T_world_base)
+        base = self.T_world_base[:3, 3]
+        drop = np.asarray(self.drop_point, dtype=float)
+        a0 = np.arctan2(T0[1, 3] - base[1], T0[0, 3] - base[0])
+        a1 = np.arctan2(drop[1] - base[1], drop[0] - base[0])
+        turn = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+        q = np.asarray(q_post, dtype=float).copy()
+        q[0] += turn
+        if not panda.LOWER[0] + 0.01 <= q[0] <= panda.UPPER[0] - 0.01:
+            return False
+        hand = panda.fk(q, self.T_world_base)[:2, 3]
+        return bool(np.linalg.norm(hand - drop[:2]) <= self.drop_radius)
 
     def plan_pick(
         self,
@@ -215,11 +278,16 @@ class ArmPlanner:
         z: float,
         rng: np.random.Generator,
         q_start: np.ndarray | None = None,
+        grasp_budget: float | None = None,
     ) -> tuple[PickPlan | None, dict[str, Any]]:
-        """traj_p and traj_g for the object, or None; info holds timings (ms) and counts."""
+        """traj_p and traj_g for the object, or None; info holds timings (ms) and counts.
+
+        ``grasp_budget`` (s of wall time): how long grasp selection may take before it
+        settles for the tuples found (a moving object's time is short)."""
         t0 = time.perf_counter()
         start = self.q_wait if q_start is None else np.asarray(q_start, dtype=float)
-        tuples, counts = self.grasp_set(arrival, grasps, symmetry_order, z)
+        deadline = None if grasp_budget is None else t0 + max(float(grasp_budget), 0.0)
+        tuples, counts = self.grasp_set(arrival, grasps, symmetry_order, z, deadline)
         t1 = time.perf_counter()
         info: dict[str, Any] = {"grasp_counts": counts, "grasp_ms": 1e3 * (t1 - t0)}
         # the pregrasp must also be clear of the belt with the planner's margin
@@ -325,6 +393,12 @@ class ArmPlanner:
                 p = np.vstack([lead, q_turn[None]])
                 # then down into the bin, as low as reachable (set down, not thrown in)
                 down = self._descend(q_turn, drop[2], is_valid)
+                # as low as the open hand can still back out from (a forearm reaching
+                # over the rim meets it when the hand backs out low in the bin), but at
+                # most ``max_drop`` higher than it can go: a candlestick dropped further
+                # catches its drip pan on the open fingers
+                k = self._release_index(down)
+                down = down[: k + 1]
                 if len(down) > 1:
                     p = np.vstack([lead, shortcut(down, is_valid, self.resolution)])
                     info["method"] += ", down"
@@ -373,6 +447,19 @@ class ArmPlanner:
             path = shortcut(result.path, is_valid, self.resolution)
         info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
         return time_parameterize(path, self.speed_scale), info
+
+    def _release_index(self, down: np.ndarray, max_drop: float = 0.08) -> int:
+        """Index of the lowest configuration of a descent ``down`` (k, 7) from which the
+        open hand can back out (``retreat`` 10 cm, rising as much), no more than
+        ``max_drop`` (m) above the lowest; the lowest if there is none."""
+        last = len(down) - 1
+        z = [panda.fk(q, self.T_world_base)[2, 3] for q in down]
+        for k in range(last, 0, -1):
+            if z[k] - z[last] > max_drop:
+                break
+            if self.retreat(down[k], 0.10, rise=0.10) is not None:
+                return k
+        return last
 
     def _descend(self, q: np.ndarray, z_target: float, is_valid, step: float = 0.04) -> np.ndarray:
         """(k, 7) joints moving the hand straight down (or up) from ``q`` in ``step`` steps
@@ -430,8 +517,48 @@ class ArmPlanner:
                     return q
         return None
 
-    def retreat(self, q: np.ndarray, distance: float, up: float = 0.0) -> TimedTrajectory | None:
-        """The hand back along its (horizontal) approach by ``distance``, then ``up``; or None."""
+    def cartesian_line(
+        self, q_from: np.ndarray, T_to: np.ndarray, tolerance: float = 0.003, depth: int = 5
+    ) -> np.ndarray | None:
+        """(k, 7) joints whose joint-space segments keep the hand within ``tolerance`` (m) of
+        the straight line from its pose at ``q_from`` to ``T_to`` (same orientation), by
+        bisection: as few waypoints as the arm's curvature needs; None without IK."""
+        q_from = np.asarray(q_from, dtype=float)
+        Ta = panda.fk(q_from, self.T_world_base)
+        q_to = panda.ik(T_to, q_from, self.T_world_base, max_iterations=100)
+        if q_to is None or np.max(np.abs(q_to - q_from)) > 1.0:
+            return None
+
+        def between(qa, qb, pa, pb, d):
+            bad = False
+            for u in (0.25, 0.5, 0.75):
+                x = panda.fk(qa + (qb - qa) * u, self.T_world_base)[:3, 3]
+                if np.linalg.norm(x - (pa + (pb - pa) * u)) > tolerance:
+                    bad = True
+                    break
+            if not bad:
+                return [qb]
+            if d == 0:
+                return None
+            T = T_to.copy()
+            T[:3, :3] = Ta[:3, :3]
+            pm = 0.5 * (pa + pb)
+            T[:3, 3] = pm
+            qm = panda.ik(T, 0.5 * (qa + qb), self.T_world_base, max_iterations=100)
+            if qm is None:
+                return None
+            left = between(qa, qm, pa, pm, d - 1)
+            right = None if left is None else between(qm, qb, pm, pb, d - 1)
+            return None if right is None else left + right
+
+        rest = between(q_from, q_to, Ta[:3, 3], np.asarray(T_to)[:3, 3], depth)
+        return None if rest is None else np.array([q_from, *rest])
+
+    def retreat(
+        self, q: np.ndarray, distance: float, up: float = 0.0, rise: float = 0.0
+    ) -> TimedTrajectory | None:
+        """The hand back along its (horizontal) approach by ``distance`` (rising ``rise`` on
+        the way: the forearm clears the bin's rim), then ``up``; or None."""
         q = np.asarray(q, dtype=float)
         T = panda.fk(q, self.T_world_base)
         # back out horizontally: a tilted approach would lift a drip pan or a handle
@@ -439,17 +566,24 @@ class ArmPlanner:
         back = T[:3, 2].copy()
         back[2] = 0.0
         n = float(np.linalg.norm(back))
-        if n > 1e-6:
+        if n < 0.7:  # a steep approach (a rim grasp) backs out upwards: the ``up`` part
+            distance = 0.0
+        if distance > 0:
             T[:3, 3] -= distance * back / n
+            T[2, 3] += rise
+        # straight hand lines, not joint-space lines: a joint line's hand path bows by
+        # centimetres over 10 cm and sweeps a finger into the object it just set down
         path = [q]
-        q_back = panda.ik(T, q, self.T_world_base)
-        if q_back is not None:
-            path.append(q_back)
+        if distance > 0:
+            back_path = self.cartesian_line(q, T)
+            if back_path is None:
+                return None
+            path.extend(back_path[1:])
         if up > 0:
             T[2, 3] += up
-            q_up = panda.ik(T, path[-1], self.T_world_base)
-            if q_up is not None:
-                path.append(q_up)
+            up_path = self.cartesian_line(path[-1], T)
+            if up_path is not None:
+                path.extend(up_path[1:])
         p = np.array(path)
         col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
         if len(p) < 2 or not path_valid(p, col, self.resolution):

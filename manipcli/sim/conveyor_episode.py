@@ -33,6 +33,12 @@ import numpy as np
 
 from manipcli.executors.trials import Trial
 
+#: the shortest pregrasp + grasp motion of the arms (s; ruckig at the Panda's limits gives
+#: 1.0–1.8 s from the waiting configuration to a grasp on the belt)
+MIN_MOTION = 0.9
+#: a typical one (s): what grasp selection leaves for the motions when it budgets its time
+TYPICAL_MOTION = 1.6
+
 CAUSES = ("not_detected", "no_plan_in_time", "missed_or_fumbled", "dropped", "bounced")
 
 
@@ -239,11 +245,23 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                     min_speed=0.1 if mode == "static" else 0.02,
                     direction=layout.direction,
                 )
-                if arrival.t_pred is not None and arrival.t_pred < t_now + 0.2:
-                    continue  # already passing this arm
+                if arrival.t_pred is not None and arrival.t_pred < t_now + MIN_MOTION:
+                    continue  # passing this arm sooner than any motion reaches it
+                # grasp selection may take what the arrival leaves after the motions and
+                # the planner's time limit (it stops then with the tuples it has)
+                budget = (
+                    None
+                    if arrival.t_pred is None
+                    else arrival.t_pred - t_now - TYPICAL_MOTION - cfg.planning_time
+                )
                 w1 = time.perf_counter()
                 plan, info = arm_planners[k].plan_pick(
-                    arrival, grasps, model.symmetry_order, layout.belt_height, rng
+                    arrival,
+                    grasps,
+                    model.symmetry_order,
+                    layout.belt_height,
+                    rng,
+                    grasp_budget=budget,
                 )
                 t_now += max(time.perf_counter() - w1, cfg.planning_latency)
                 attempt = {
@@ -401,11 +419,23 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         # a candlestick's cup or a basket's handle, slides off them), then up, clear of
         # the object standing in the bin, before the return motion
         retreat = None
-        for back, up in ((0.10, 0.25), (0.05, 0.25), (0.0, 0.3)):
-            retreat = ap.retreat(arm.q(world), back, up=up)
+        # (back, rise on the way back, then up): far enough back that the fingertips clear
+        # a candlestick's drip pan before going up, rising if the forearm meets the rim
+        for back, rise, up in (
+            (0.10, 0.0, 0.25),
+            (0.10, 0.03, 0.25),
+            (0.08, 0.03, 0.25),
+            (0.10, 0.06, 0.22),
+            (0.10, 0.10, 0.2),
+            (0.08, 0.08, 0.2),
+            (0.06, 0.02, 0.25),
+            (0.05, 0.0, 0.25),
+            (0.0, 0.0, 0.3),
+        ):
+            retreat = ap.retreat(arm.q(world), back, up=up, rise=rise)
             if retreat is not None:
                 break
-        rec["release"]["retreat"] = retreat is not None
+        rec["release"]["retreat"] = None if retreat is None else [back, rise, up]
         rec["release"]["fingers"] = arm.finger_positions(world).tolist()
         rec["release"]["after_open"] = np.round(world.body_pose(body)[:3, 3], 4).tolist()
         if retreat is not None:
