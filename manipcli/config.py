@@ -211,7 +211,7 @@ class AnalyseConfig(Section):
 class BinConfig(Section):
     """The bin that blind grasps pick from (post-grasp system)."""
 
-    count: int = Field(4, ge=1, le=40, description="Objects dropped into the bin per trial.")
+    count: int = Field(6, ge=1, le=40, description="Objects dropped into the bin per trial.")
     inner_size: list[float] = Field(
         [0.22, 0.18], description="Inner size x, y of the bin (m); walls and floor are static."
     )
@@ -230,7 +230,10 @@ class BlindGraspConfig(Section):
     )
     start_height: float = Field(0.15, gt=0, description="Palm height where the descent starts (m).")
     grasp_height: float = Field(
-        0.075, gt=0, description="Palm height where the hand closes (fingertips near the floor, m)."
+        0.087,
+        gt=0,
+        description="Palm height where the hand closes (m); the simple hand's open fingertips "
+        "then skim the floor, 1-5 mm above it.",
     )
     lift_height: float = Field(0.13, gt=0, description="How far the hand lifts after closing (m).")
     speed: float = Field(0.4, gt=0, description="Speed of the descent and the lift (m/s).")
@@ -274,9 +277,10 @@ class CollectConfig(Section):
         10, ge=1, description="Solver iterations per step while the dropped objects settle."
     )
     axis_height: float = Field(
-        0.015,
+        0.03,
         gt=0,
-        description="The actions' assumed height of the object's axis above the palm (m).",
+        description="The actions' assumed height of the object's axis above the palm (m): "
+        "the median of the simple hand's held markers.",
     )
 
 

@@ -27,7 +27,9 @@ there with ``manipcli.sim.tasks.transfer``.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -119,10 +121,28 @@ def _axis(payload: dict) -> ObjectAxis:
     return ObjectAxis(tuple(a["point"]), tuple(a["direction"]), a["lo"], a["hi"], a["radius"])
 
 
-def _world(payload: dict) -> Any:
+#: the worker process's world, emptied and reused by the next trial (``World.reset``)
+_SPARE: list[Any] = []
+
+
+@contextlib.contextmanager
+def _world(payload: dict) -> Iterator[Any]:
+    """A fresh world for one trial: the process's spare one reset (a new physics server
+    costs more than a grasp's physics), else a new one. A trial that raises closes it."""
     from manipcli.sim.world import World
 
-    return World(SimConfig.model_validate(payload["sim"]))
+    config = SimConfig.model_validate(payload["sim"])
+    if _SPARE:
+        world = _SPARE.pop()
+        world.reset(config)
+    else:
+        world = World(config)
+    try:
+        yield world
+    except BaseException:
+        world.close()
+        raise
+    _SPARE.append(world)
 
 
 def set_physics(world: Any, timestep: float, iterations: int) -> None:

@@ -160,6 +160,21 @@ class World:
 
     # ---------------------------------------------------------------- life cycle
 
+    def reset(self, config: SimConfig | None = None) -> None:
+        """Empty the world and start again (with ``config``, else the current one), as a
+        new ``World`` would but without a new physics server: connecting one costs more
+        than a short trial's physics. Every body and constraint is gone, ``steps`` is 0."""
+        if self._closed:
+            raise RuntimeError("reset of a closed World")
+        if config is not None:
+            self.config = config
+        self.client.resetSimulation()
+        self.client.setTimeStep(self.config.timestep)
+        self.client.setGravity(0.0, 0.0, self.config.gravity)
+        self.client.setPhysicsEngineParameter(numSolverIterations=self.config.solver_iterations)
+        self.steps = 0
+        self._inertial.clear()
+
     def close(self) -> None:
         """Disconnect the client (idempotent)."""
         if not self._closed:

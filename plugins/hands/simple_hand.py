@@ -50,19 +50,19 @@ from manipcli.hand_urdf import box_link, cached_urdf, joint
 
 # ---------------------------------------------------------------- geometry (m, rad)
 
-PALM_SIZE = (0.07, 0.09, 0.03)
+PALM_SIZE = (0.07, 0.08, 0.03)
 #: knuckle positions (x, y) in the hand frame and the yaw turning each finger's inner
 #: side (local +y) towards the palm centre
-KNUCKLES = ((0.024, 0.04), (-0.024, 0.04), (0.0, -0.04))
+KNUCKLES = ((0.024, 0.03), (-0.024, 0.03), (0.0, -0.03))
 BASE_YAW = (np.pi, np.pi, 0.0)
 PAIR_X = 0.024
 PAIR_WIDTH = 0.016  # F1 and F2 (x extent)
 F3_WIDTH = 0.026  # the alignment paddle; 3 mm clear of F1 and F2 on each side
 FINGER_WIDTHS = (PAIR_WIDTH, PAIR_WIDTH, F3_WIDTH)
 FINGER_THICKNESS = 0.01
-PROX_LENGTH = 0.045
-DIST_LENGTH = 0.03
-BEND = 0.9  # fixed inward bend of the distal link: each finger is a rigid hook
+PROX_LENGTH = 0.055
+DIST_LENGTH = 0.035
+BEND = 0.8  # fixed inward bend of the distal link: each finger is a rigid hook
 PROX_MIN = -0.8  # fully open, outwards
 PROX_MAX = 1.2  # fully closed: the fingertips curl back onto the palm past its centre
 DEFAULT_OPEN_ANGLE = 0.6
