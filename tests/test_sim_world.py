@@ -163,3 +163,25 @@ def test_closest_points_see_overlap_without_stepping() -> None:
         world.set_body_pose(b, T_from_xyz_rpy([0.2, 0, 0]))
         assert world.penetration(a, b) == 0.0
         assert world.closest_points(a, b, 0.2)[0].distance == pytest.approx(0.1, abs=2e-3)
+
+
+def _tumble(world: World) -> np.ndarray:
+    """A tilted box dropped onto the plane and left to bounce: its pose after 0.5 s."""
+    world.add_plane(0.0)
+    box = world.add_box((0.05, 0.03, 0.02), T_from_xyz_rpy([0, 0, 0.2], [0.4, 0.3, 0.2]), 0.2)
+    world.step(world.steps_for(0.5))
+    return world.body_pose(box)
+
+
+def test_a_reset_world_is_empty_and_replays_a_fresh_one_exactly() -> None:
+    config = SimConfig(timestep=1 / 240, solver_iterations=30)
+    with World(config) as fresh:
+        expected = _tumble(fresh)
+    with World(SimConfig(timestep=1 / 100, solver_iterations=5)) as world:
+        _tumble(world)
+        world.reset(config)
+        assert world.steps == 0 and world.client.getNumBodies() == 0
+        assert world.config == config
+        np.testing.assert_array_equal(_tumble(world), expected)
+    with pytest.raises(RuntimeError, match="closed"):
+        world.reset()
