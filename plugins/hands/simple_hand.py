@@ -140,7 +140,7 @@ class SimpleHandConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     grasp_torque: float = Field(
-        0.3, gt=0, description="Torque the motor's tendon puts on each proximal joint (N m)."
+        0.6, gt=0, description="Torque the motor's tendon puts on each proximal joint (N m)."
     )
     finger_speed: float = Field(
         4.0, gt=0, description="Proximal joint speed when closing or opening (rad/s)."
