@@ -1,7 +1,7 @@
 """Figures of post-grasp data collection: trials per second per worker.
 
 Trials run in this process, one after another (what one worker of the local executor
-does), with the default config: the simple hand, a bin of four markers. Target (issue 5):
+does), with the default config: the simple hand, a bin of six markers. Target (issue 5):
 8,000 grasps and 1,000 trials of each of three tasks in at most 30 minutes on 2 cores,
 i.e. roughly 8000 / r_g + 3000 / r_t <= 3600 worker-seconds.
 """

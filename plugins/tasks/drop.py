@@ -1,9 +1,7 @@
 """The ``drop`` task: release the held object above a hole so that it falls through.
 
 a_p: turn the object so that the axis p says it has is vertical above the hole's centre,
-its lowest possible end ``clearance`` above the plate, lower it with a force-guarded move
-until it (or the hand) touches the plate or its end is in the hole, then open the fingers
-and back the hand away. Success:
+its lowest possible end ``clearance`` above the plate, and open the fingers at once. Success:
 after ``wait`` seconds the whole object is below the plate and under its footprint (it
 went through the hole rather than off the plate's edge).
 """
@@ -33,8 +31,6 @@ class DropConfig(BaseModel):
     clearance: float = Field(
         0.02, ge=0, description="Height of the object's longest possible end above the plate (m)."
     )
-    speed: float = Field(0.25, gt=0, description="Speed of the guarded descent (m/s).")
-    guard_force: float = Field(0.5, gt=0, description="Contact force that stops the descent (N).")
     retract: float = Field(
         0.1, gt=0, description="How far the hand backs away after letting go (m)."
     )
@@ -63,26 +59,15 @@ class DropTask(Task):
     def execute(
         self, world: Any, hand: Any, hand_state: Any, scene: dict[str, Any], p: np.ndarray
     ) -> None:
+        from manipcli.sim import tasks
         from manipcli.sim.hand_motion import move_linear, wait_fingers
-        from manipcli.sim.tasks import lower_onto
+        from manipcli.sim.tasks import transfer
 
         c = self.config
-        # lowered until something touches: dropped from high up, a marker held off its
-        # centre tumbles on the way down and misses (success at ε = 0 was 4 in 26)
-        scene["touched"] = lower_onto(
-            world,
-            hand,
-            hand_state,
-            scene,
-            p,
-            c.location,
-            c.plate_height,
-            c.clearance,
-            0.02,
-            speed=c.speed,
-            force=c.guard_force,
-        )
-        hand.open(world, hand_state)
+        reach = tasks.reach(scene)
+        x, y = c.location
+        transfer(world, hand, hand_state, scene, p, (x, y, c.plate_height + reach + c.clearance))
+        hand.open(world, hand_state)  # let go at once: it falls from where it was held
         wait_fingers(world, hand, hand_state, max_seconds=0.3, speed_tol=0.05)
         T = hand.pose(world, hand_state)
         back = T.copy()
