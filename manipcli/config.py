@@ -277,10 +277,10 @@ class CollectConfig(Section):
         10, ge=1, description="Solver iterations per step while the dropped objects settle."
     )
     axis_height: float = Field(
-        0.03,
+        0.011,
         gt=0,
         description="The actions' assumed height of the object's axis above the palm (m): "
-        "the median of the simple hand's held markers.",
+        "the median of the simple hand's held markers (on the palm).",
     )
 
 

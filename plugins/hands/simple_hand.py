@@ -160,6 +160,12 @@ class SimpleHandConfig(BaseModel):
     drive_force: float = Field(
         300.0, gt=0, description="Largest force of the kinematic drive holding the hand's pose (N)."
     )
+    friction: float = Field(
+        0.3,
+        ge=0,
+        description="Lateral friction of the palm and fingers: low, so that a squeezed "
+        "marker slides along the hooks onto the palm instead of wedging below it.",
+    )
     encoder_noise: float = Field(
         0.0, ge=0, description="Standard deviation of the finger encoders' Gaussian noise (rad)."
     )
@@ -193,7 +199,7 @@ class SimpleHand(Hand):
     def spawn(self, world: Any, T_world_hand: np.ndarray) -> HandState:
         body = world.load_urdf(urdf_path(), T_world_hand)
         prox = world.joint_indices(body, PROX_JOINTS)
-        world.set_friction(body, world.config.lateral_friction, links=world.link_indices(body))
+        world.set_friction(body, self.config.friction, links=world.link_indices(body))
         world.reset_joints(body, prox, [-self.config.open_angle] * 3)
         cid = world.add_fixed_constraint(body, T_world_hand, self.config.drive_force)
         state = HandState(body=body, data={"prox": prox, "constraint": cid})
