@@ -50,19 +50,19 @@ from manipcli.hand_urdf import box_link, cached_urdf, joint
 
 # ---------------------------------------------------------------- geometry (m, rad)
 
-PALM_SIZE = (0.07, 0.09, 0.03)
+PALM_SIZE = (0.07, 0.08, 0.03)
 #: knuckle positions (x, y) in the hand frame and the yaw turning each finger's inner
 #: side (local +y) towards the palm centre
-KNUCKLES = ((0.024, 0.04), (-0.024, 0.04), (0.0, -0.04))
+KNUCKLES = ((0.024, 0.03), (-0.024, 0.03), (0.0, -0.03))
 BASE_YAW = (np.pi, np.pi, 0.0)
 PAIR_X = 0.024
 PAIR_WIDTH = 0.016  # F1 and F2 (x extent)
 F3_WIDTH = 0.026  # the alignment paddle; 3 mm clear of F1 and F2 on each side
 FINGER_WIDTHS = (PAIR_WIDTH, PAIR_WIDTH, F3_WIDTH)
 FINGER_THICKNESS = 0.01
-PROX_LENGTH = 0.045
-DIST_LENGTH = 0.03
-BEND = 0.9  # fixed inward bend of the distal link: each finger is a rigid hook
+PROX_LENGTH = 0.055
+DIST_LENGTH = 0.035
+BEND = 0.8  # fixed inward bend of the distal link: each finger is a rigid hook
 PROX_MIN = -0.8  # fully open, outwards
 PROX_MAX = 1.2  # fully closed: the fingertips curl back onto the palm past its centre
 DEFAULT_OPEN_ANGLE = 0.6
@@ -140,7 +140,7 @@ class SimpleHandConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     grasp_torque: float = Field(
-        0.3, gt=0, description="Torque the motor's tendon puts on each proximal joint (N m)."
+        0.6, gt=0, description="Torque the motor's tendon puts on each proximal joint (N m)."
     )
     finger_speed: float = Field(
         4.0, gt=0, description="Proximal joint speed when closing or opening (rad/s)."
@@ -159,6 +159,12 @@ class SimpleHandConfig(BaseModel):
     )
     drive_force: float = Field(
         300.0, gt=0, description="Largest force of the kinematic drive holding the hand's pose (N)."
+    )
+    friction: float = Field(
+        0.3,
+        ge=0,
+        description="Lateral friction of the palm and fingers: low, so that a squeezed "
+        "marker slides along the hooks onto the palm instead of wedging below it.",
     )
     encoder_noise: float = Field(
         0.0, ge=0, description="Standard deviation of the finger encoders' Gaussian noise (rad)."
@@ -193,7 +199,7 @@ class SimpleHand(Hand):
     def spawn(self, world: Any, T_world_hand: np.ndarray) -> HandState:
         body = world.load_urdf(urdf_path(), T_world_hand)
         prox = world.joint_indices(body, PROX_JOINTS)
-        world.set_friction(body, world.config.lateral_friction, links=world.link_indices(body))
+        world.set_friction(body, self.config.friction, links=world.link_indices(body))
         world.reset_joints(body, prox, [-self.config.open_angle] * 3)
         cid = world.add_fixed_constraint(body, T_world_hand, self.config.drive_force)
         state = HandState(body=body, data={"prox": prox, "constraint": cid})
