@@ -55,3 +55,26 @@ def test_symmetric_objects_ignore_yaw_and_a_grasp_that_never_holds_gets_nothing(
 def test_the_estimate_offset_inverts_the_error():
     e = (0.01, -0.02, 0.3)
     np.testing.assert_allclose(estimate_offset(e) @ T_planar(*e), np.eye(4), atol=1e-12)
+
+
+def test_an_error_the_grasp_saw_larger_than_the_one_applied_is_not_tolerated():
+    # holds everywhere, but beyond 1 cm in y the hand stops short (a fingertip meets the
+    # object): the trial's judge then sees a 9 cm error along the approach, x
+    def run(errors):
+        return [(True, None, (-0.09 if abs(e[1]) > 0.01 else e[0], e[1], e[2])) for e in errors]
+
+    t = measure_tolerance(run, 2 * math.pi, steps=6)
+    assert t.box[1] == pytest.approx(0.04 / 6)  # the last y error before the stops
+    assert t.box[0] == pytest.approx(0.04) and t.box[2] == pytest.approx(0.6)
+    rejected = [why for e, ok, why in t.tried if not ok]
+    assert rejected and set(rejected) == {"error seen larger"}
+    # a seen error within one step of the applied one is the same error
+    near = measure_tolerance(lambda es: [(True, None, (e[0] + 0.005, *e[1:])) for e in es], 0.0)
+    assert near.box[:2] == pytest.approx((0.04, 0.04))
+
+
+def test_a_grasp_tighter_than_one_step_gets_a_finer_search():
+    # y tolerates 3 mm: less than the first step (4 cm / 6), more than a quarter of it
+    t = measure_tolerance(box_verifier(0.03, 0.003, 0.5), 2 * math.pi, steps=6)
+    assert t.box[1] == pytest.approx(0.04 / 6 / 4)
+    assert t.region.y > 0 and t.box[0] == pytest.approx(0.04 * 4 / 6)

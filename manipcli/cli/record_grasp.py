@@ -101,25 +101,49 @@ def _measure_region(inv: Invocation, model, hand_obj, g, period: float, first_in
     hand_config = config.model_dump(mode="json") if isinstance(config, BaseModel) else {}
     written = [first_index]
 
-    def run(errors):
-        payloads = [
-            verify_payload(
+    # a hand with tactile sensors: the tactile trial's own goal grasp (guarded approach,
+    # fingers closing one by one) judged as the trial judges it; other hands: --verify's
+    tactile = hasattr(hand_obj, "sensors") and hasattr(hand_obj, "finger_chains")
+    if tactile:
+        from manipcli.grasps.database import GraspDatabase
+        from manipcli.sim.tactile_trial import goal_grasp_payload, goal_grasp_trial
+        from manipcli.tactile.wrt import goal_wrt
+
+        one = GraspDatabase(object=model.name, object_hash=model.input_hash, grasps=[g])
+        wrt = goal_wrt(model, hand_obj, one, inv.config.tactile.wrt)
+        sim_cfg = inv.config.tactile.simulate
+
+    def payload(e):
+        if tactile:
+            return goal_grasp_payload(
                 object_name=model.name,
                 object_root=model.root,
-                urdf_file=model.urdf_file,
                 hand_cls=type(hand_obj),
                 hand_config=hand_config,
-                grasp_name=g.name,
-                T_obj_grasp=g.T_obj_grasp,
-                T_obj_pregrasp=g.T_obj_pregrasp,
-                preshape=g.preshape,
+                wrt=wrt,
                 sim_config=inv.config.sim,
-                record_config=inv.config.record_grasp,
-                T_obj_est=estimate_offset(e),
-                hold_only=True,
+                error=e,
+                guard=sim_cfg.guard,
+                speed=sim_cfg.speed,
             )
-            for e in errors
-        ]
+        return verify_payload(
+            object_name=model.name,
+            object_root=model.root,
+            urdf_file=model.urdf_file,
+            hand_cls=type(hand_obj),
+            hand_config=hand_config,
+            grasp_name=g.name,
+            T_obj_grasp=g.T_obj_grasp,
+            T_obj_pregrasp=g.T_obj_pregrasp,
+            preshape=g.preshape,
+            sim_config=inv.config.sim,
+            record_config=inv.config.record_grasp,
+            T_obj_est=estimate_offset(e),
+            hold_only=True,
+        )
+
+    def run(errors):
+        payloads = [payload(e) for e in errors]
         base = written[0]
         written[0] += len(payloads)
 
@@ -128,7 +152,7 @@ def _measure_region(inv: Invocation, model, hand_obj, g, period: float, first_in
 
         with inv.executor() as executor:
             results = run_trials(
-                verify_grasp,
+                goal_grasp_trial if tactile else verify_grasp,
                 payloads,
                 seed=inv.seed,
                 executor=executor,
@@ -136,7 +160,7 @@ def _measure_region(inv: Invocation, model, hand_obj, g, period: float, first_in
                 progress=not inv.quiet and not inv.json_mode,
                 description=f"goal region of {g.name}",
             )
-        return [(bool(r["kept"]), r.get("reason")) for r in results]
+        return [(bool(r["kept"]), r.get("reason"), r.get("error_seen")) for r in results]
 
     return measure_tolerance(run, period), written[0]
 

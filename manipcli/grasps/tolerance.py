@@ -2,18 +2,27 @@
 
 The tactile paper (section 5) hand-chose each object's goal region "to guarantee that
 being within the goal region ensures a stable grasp of the object". manip measures it
-instead, with the verification of ``record-grasp --verify`` (approach, close, lift, hold)
-judging only the outcome — the object held, without slipping, after the lift; touching
-the table is a failure, pushing the object on the way is not — run for an estimate that
-is off by a planar error e = (dx, dy, dθ), the object truly where it is:
+instead, by running the grasp for an estimate that is off by a planar error
+e = (dx, dy, dθ), the object truly where it is, and judging it as the tactile trial
+judges its goal grasp. ``run`` does the running (``record-grasp --goal-region auto``: for
+a hand with tactile sensors the trial's own goal grasp, ``manipcli.sim.tactile_trial.
+goal_grasp_trial`` — guarded approach, fingers closing one by one, lift, hold, success
+when not knocked over, not stopped short and held; for other hands the verification of
+``--verify`` judging only whether the object is held). A run may also report the error
+the grasp *saw* (the trial's judge measures the error from where the hand stopped: a
+fingertip that meets the object early stops the hand short, and the trial then counts
+the stop in the error); an error counts as tolerated only when that seen error is no
+larger, per axis, than the applied one plus one step, so that every error inside the
+region is one the trial's judge also finds inside. Then:
 
 1. along each axis and each sign, errors at ``steps`` evenly spaced fractions of the
    largest half-width tried; the axis' half-width is the last error before the first
-   failure, the smaller of the two signs;
+   failure, the smaller of the two signs (when the first step fails, a half and a
+   quarter of it are tried);
 2. the box of those half-widths is checked at its eight corners; while a corner fails,
    the box shrinks by ``shrink`` (at most ``rounds`` times);
-3. the goal region is ``margin`` times the box (the tactile trials close their fingers
-   one by one and guarded, the verification all at once: the margin covers that).
+3. the goal region is ``margin`` times the box (a margin for what the tries between the
+   steps and inside the box did not test).
 
 θ is skipped for C∞ objects (any yaw is inside) and capped at half the symmetry period.
 """
@@ -63,7 +72,7 @@ def estimate_offset(error: Sequence[float]) -> np.ndarray:
 
 
 def measure_tolerance(
-    run: Callable[[list[tuple[float, float, float]]], list[tuple[bool, str | None]]],
+    run: Callable[[list[tuple[float, float, float]]], list[tuple[Any, ...]]],
     theta_period: float,
     *,
     max_half: Sequence[float] = MAX_HALF,
@@ -75,13 +84,31 @@ def measure_tolerance(
     """The goal region of one grasp; ``run(errors)`` verifies the grasp at each error.
 
     ``run`` takes a list of planar errors (dx, dy, dθ) and returns, in order, (held,
-    reason) per error; batches are as large as possible so an executor can spread them.
+    reason) or (held, reason, seen) per error, ``seen`` the error the grasp met (or
+    None); batches are as large as possible so an executor can spread them.
     """
     axes = [0, 1] if theta_period == 0 else [0, 1, 2]
     cap = list(max_half)
     if theta_period > 0:
         cap[2] = min(cap[2], theta_period / 2)
     fractions = np.arange(1, steps + 1) / steps
+    slack = [c / steps for c in cap]
+
+    def judged(errors: list, results: list) -> list[tuple[bool, str | None]]:
+        out = []
+        for e, r in zip(errors, results, strict=True):
+            ok, why = bool(r[0]), r[1]
+            seen = r[2] if len(r) > 2 else None
+            if ok and seen is not None:
+                d = [abs(float(seen[a])) for a in range(3)]
+                if theta_period > 0:
+                    t = float(seen[2])
+                    d[2] = abs((t + 0.5 * theta_period) % theta_period - 0.5 * theta_period)
+                if any(d[a] > abs(e[a]) + slack[a] + 1e-9 for a in axes):
+                    ok, why = False, "error seen larger"
+            out.append((ok, why))
+        return out
+
     errors: list[tuple[float, float, float]] = []
     for a in axes:
         for sign in (1.0, -1.0):
@@ -89,7 +116,7 @@ def measure_tolerance(
                 e = [0.0, 0.0, 0.0]
                 e[a] = sign * f * cap[a]
                 errors.append(tuple(e))  # type: ignore[arg-type]
-    outcomes = run(errors)
+    outcomes = judged(errors, run(errors))
     tried = [(e, ok, why) for e, (ok, why) in zip(errors, outcomes, strict=True)]
     held = np.array([ok for ok, _ in outcomes], dtype=bool).reshape(len(axes), 2, steps)
     box = [0.0, 0.0, 0.0 if theta_period > 0 else math.pi]
@@ -102,6 +129,26 @@ def measure_tolerance(
             for row in held[i]
         ]
         box[a] = min(reach)
+    # an axis whose first step already fails: finer steps below it (a tight grasp still
+    # tolerates some error, just less than one step)
+    fine = [f / steps for f in (0.25, 0.5)]
+    retry = [a for a in axes if box[a] <= 0]
+    finer = [
+        tuple(sign * f * cap[a] if b == a else 0.0 for b in range(3))
+        for a in retry
+        for sign in (1.0, -1.0)
+        for f in fine
+    ]
+    if finer:
+        results = judged(finer, run(finer))  # type: ignore[arg-type]
+        tried += [(e, ok, why) for e, (ok, why) in zip(finer, results, strict=True)]
+        ok = np.array([r for r, _ in results], dtype=bool).reshape(len(retry), 2, len(fine))
+        for i, a in enumerate(retry):
+            reach = []
+            for row in ok[i]:
+                first_fail = int(np.argmin(row)) if not row.all() else len(fine)
+                reach.append(float(cap[a] * fine[first_fail - 1]) if first_fail else 0.0)
+            box[a] = min(reach)
     for _ in range(rounds):
         if min(box[a] for a in axes) <= 0:
             break
@@ -110,7 +157,7 @@ def measure_tolerance(
             for signs in itertools.product((1.0, -1.0), repeat=3)
         ]
         corners = list(dict.fromkeys(corners))  # C∞: θ corners coincide
-        results = run(corners)  # type: ignore[arg-type]
+        results = judged(corners, run(corners))  # type: ignore[arg-type]
         tried += [(c, ok, why) for c, (ok, why) in zip(corners, results, strict=True)]
         if all(ok for ok, _ in results):
             break

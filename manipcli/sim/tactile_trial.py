@@ -200,6 +200,155 @@ def _lift_and_hold(world: Any, hand: Any, state: Any, lift: float) -> None:
     world.step(world.steps_for(HOLD_SECONDS))
 
 
+def run_goal_grasp(
+    world: Any,
+    hand: Any,
+    state: Any,
+    wrt: Any,
+    T_world_est: np.ndarray,
+    body: int,
+    execute: Any,
+) -> dict[str, Any]:
+    """The goal grasp as a trial executes it, and what the judge needs to know.
+
+    ``execute(wrt, T_world_est, before_close=...)`` runs the WRT (guarded approach,
+    fingers closing one by one: ``manipcli.sim.tactile.execute_wrt``); the hand then
+    squeezes, lifts by ``wrt.lift`` and holds. Returns ``error`` (the true object's planar
+    pose error as the grasp met it: the hand where it stopped, relative to the object's
+    true pose as the fingers start closing, against the goal grasp's pose), ``short``,
+    ``tilt``, ``held`` (``manipcli.sim.verify.held``) and ``rise``. Ground truth is read
+    here for judging only, after the observation is taken.
+    """
+    from manipcli.sim.verify import held
+
+    arrived: dict[str, np.ndarray] = {}
+
+    def look() -> None:  # judging only: where the object is as the fingers close
+        arrived["T"] = world.body_pose(body)
+
+    obs = execute(wrt, T_world_est, before_close=look)
+    T_true = arrived["T"]
+    e = planar_of(wrt.waypoints[-1] @ inv(obs.T_world_hand) @ T_true)
+    lift = wrt.lift or 0.1
+    z0 = world.body_pose(body)[2, 3]
+    _lift_and_hold(world, hand, state, lift)
+    rise = float(world.body_pose(body)[2, 3] - z0)
+    touching = bool(world.contacts(state.body, body))
+    return {
+        "error": e,
+        "short": bool(obs.arm_contact and obs.stop_u < wrt.k - 1),
+        "tilt": tilt_of(T_true),
+        "held": held(touching, rise, lift),
+        "rise": rise,
+    }
+
+
+def judge(judged: dict[str, Any]) -> str | None:
+    """The failure reason of a judged goal grasp (``run_goal_grasp`` plus ``inside``), in
+    the module docstring's order; None for a success. Without ``inside`` (measuring a
+    goal region) the region is not tested."""
+    if judged["tilt"] > TILT_LIMIT:
+        return "knocked over"
+    if judged["short"]:
+        return "stopped short"
+    if not judged.get("inside", True):
+        return "outside goal region"
+    if not judged["held"]:
+        return "dropped"
+    return None
+
+
+def goal_grasp_payload(
+    *,
+    object_name: str,
+    object_root: Path | str,
+    hand_cls: type,
+    hand_config: dict[str, Any],
+    wrt: Any,
+    sim_config: SimConfig,
+    error: tuple[float, float, float],
+    guard: str = "sensors",
+    speed: float = 0.1,
+) -> dict[str, Any]:
+    """The payload of one ``goal_grasp_trial``: the goal WRT ``wrt`` run for an estimate
+    off by the planar error ``error`` (the true pose in the estimate's frame)."""
+    return {
+        "object": object_name,
+        "object_root": str(object_root),
+        "hand": hand_cls.name,
+        "hand_target": plugins.target_of(hand_cls),
+        "hand_config": dict(hand_config),
+        "wrt": wrt.to_dict(),
+        "sim": sim_config.model_dump(mode="json"),
+        "error": [float(v) for v in error],
+        "guard": guard,
+        "speed": float(speed),
+    }
+
+
+def goal_grasp_trial(trial: Trial) -> dict[str, Any]:
+    """The goal grasp of a tactile trial alone, for an estimate off by a known error.
+
+    How ``record-grasp --goal-region auto`` measures the pose error a goal grasp
+    tolerates (``manipcli.grasps.tolerance``): the object rests at the origin, the goal
+    WRT runs as at the end of ``tactile_trial`` (guarded moves, the fingers closing one by
+    one, squeeze, lift, hold) for the estimate ``T_planar(error)⁻¹``, starting from its
+    first waypoint rather than the far home pose, and ``kept`` is the trial's own success
+    test without the region (``judge``); ``error_seen`` is the error that test measures.
+    """
+    import dataclasses
+
+    from manipcli.objects.model import load_model
+    from manipcli.sim.tactile import execute_wrt
+    from manipcli.sim.world import World
+    from manipcli.tactile.wrt import WRT
+    from manipcli.transforms import T_planar
+
+    p = trial.payload
+    model = load_model(Path(p["object_root"]), name=p["object"])
+    hand_cls = plugins.class_for("hands", p["hand"], p["hand_target"])
+    hand = hand_cls(hand_cls.Config.model_validate(p["hand_config"]))
+    wrt = WRT.from_dict(p["wrt"])
+    rng = trial.rng()
+    with World(SimConfig.model_validate(p["sim"])) as world:
+        world.add_plane()
+        body = world.load_object(model, np.eye(4))
+        world.step(world.steps_for(0.2))
+        T_world_obj = world.body_pose(body)
+        T_world_est = T_world_obj @ inv(T_planar(*p["error"]))
+        # the hand starts at the WRT's first waypoint (above the pregrasp, clear of the
+        # object whatever the error) instead of the far home pose: the same guarded
+        # moves near the object, without simulating the long way there
+        wrt = dataclasses.replace(wrt, T_world_home=T_world_est @ wrt.waypoints[0])
+        state = hand.spawn(world, wrt.T_world_home)
+
+        def execute(w: Any, T_est: np.ndarray, before_close: Any = None):
+            return execute_wrt(
+                world,
+                hand,
+                state,
+                w,
+                T_est,
+                body,
+                rng,
+                speed=p["speed"],
+                only_object=True,
+                guard=p["guard"],
+                before_close=before_close,
+            )
+
+        judged = run_goal_grasp(world, hand, state, wrt, T_world_est, body, execute)
+    reason = judge(judged)
+    return {
+        "kept": reason is None,
+        "reason": reason,
+        "error": p["error"],
+        "error_seen": [float(v) for v in judged["error"]],
+        "lift": round(judged["rise"], 6),
+        "tilt": round(judged["tilt"], 5),
+    }
+
+
 def tactile_trial(trial: Trial) -> dict[str, Any]:
     """Simulate one episode; the JSON-ready record (``success``, ``failure``, steps…).
 
@@ -248,29 +397,9 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
             )
 
         def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
-            arrived: dict[str, np.ndarray] = {}
-
-            def look() -> None:  # judging only: where the object is as the fingers close
-                arrived["T"] = world.body_pose(body)
-
-            obs = execute(wrt, T_est, before_close=look)
-            T_true = arrived["T"]
-            # the true object's pose error as the grasp sees it: the hand, where it
-            # stopped (φ), relative to the object, against the goal grasp's pose
-            e = planar_of(wrt.waypoints[-1] @ inv(obs.T_world_hand) @ T_true)
-            lift = wrt.lift or 0.1
-            z0 = world.body_pose(body)[2, 3]
-            _lift_and_hold(world, hand, state, lift)
-            rise = float(world.body_pose(body)[2, 3] - z0)
-            touching = bool(world.contacts(state.body, body))
-            return {
-                "error": e,
-                "inside": bool(ctx.goal_region.contains(*e)),
-                "short": bool(obs.arm_contact and obs.stop_u < wrt.k - 1),
-                "tilt": tilt_of(T_true),
-                "held": touching and rise > 0.5 * lift,
-                "rise": rise,
-            }
+            out = run_goal_grasp(world, hand, state, wrt, T_est, body, execute)
+            out["inside"] = bool(ctx.goal_region.contains(*out["error"]))
+            return out
 
         def reachable(wrt: Any, T_est: np.ndarray) -> bool:
             check = getattr(hand, "reachable", None)
@@ -295,16 +424,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
         judged = episode.grasp_result
         sim_seconds = world.time
 
-    if judged["tilt"] > TILT_LIMIT:
-        failure = "knocked over"
-    elif judged["short"]:
-        failure = "stopped short"
-    elif not judged["inside"]:
-        failure = "outside goal region"
-    elif not judged["held"]:
-        failure = "dropped"
-    else:
-        failure = None
+    failure = judge(judged)
     return {
         "object": p["object"],
         "strategy": p["strategy"],

@@ -15,6 +15,13 @@ judging. Reasons for rejecting a grasp, in the order they are tested:
 - ``"slipped"``: lifted and held, the object fell or moved more than ``SLIP_LIMIT`` m
   (or turned more than ``SLIP_TURN`` rad) in the hand.
 
+With ``hold_only`` (measuring a goal region, ``manipcli.grasps.tolerance``) a grasp is
+judged as the tactile trial judges its goal grasp (``manipcli.sim.tactile_trial``), by
+``held``: the object still touches the hand and rose by more than half the lift; the
+reason is then ``"dropped"``. A grasp the object moves or turns in is still a grasp
+that succeeds, and a region measured with a stricter test than the trial's would be
+smaller than the errors the trial's grasps survive.
+
 The payload is plain data (see ``verify_payload``) so the function runs in any worker
 process; the hand class is found by name through ``manipcli.plugins``.
 """
@@ -40,6 +47,14 @@ SLIP_LIMIT = 0.01  # m the object may move in the hand
 SLIP_TURN = 0.2  # rad
 APPROACH_REACH = 0.005  # m: how close to the grasp pose the hand must get
 SETTLE_SECONDS = 0.1
+HELD_RISE = 0.5  # share of the lift the object must rise by to count as held
+
+
+def held(touching: bool, rise: float, lift: float) -> bool:
+    """Whether a lifted object is held: still touching the hand, risen with it by more
+    than ``HELD_RISE`` of the lift (the success test of verification with ``hold_only``
+    and of the tactile trial's goal grasp)."""
+    return bool(touching) and float(rise) > HELD_RISE * float(lift)
 
 
 def _rotation_angle(R: np.ndarray) -> float:
@@ -212,6 +227,8 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
             )
 
         def hold_guard() -> str | None:
+            if hold_only:  # judged once, after the hold
+                return None
             moved, turned = slip()
             return "slipped" if moved > SLIP_LIMIT or turned > SLIP_TURN else None
 
@@ -231,4 +248,8 @@ def verify_grasp(trial: Trial) -> dict[str, Any]:
         out["lift"] = round(float(world.body_pose(obj)[2, 3] - z0), 6)
         out["slip_mm"] = round(1000.0 * moved, 3)
         out["slip_rad"] = round(turned, 5)
+        if hold_only:
+            rise = float(world.body_pose(obj)[2, 3] - z0)
+            touching_now = bool(world.contacts(state.body, obj))
+            reason = None if held(touching_now, rise, record.lift_height) else "dropped"
         return finish(reason, world)
