@@ -22,19 +22,40 @@ for name in "${names[@]}"; do
   # conveyor's objects too (the tactile system accepts every object with one)
   case " $TACTILE " in
     *" $name "*)
-      manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 --runs-dir "$runs" -q ;;
+      case "$name" in
+        can|bottle|drill|cooler) ;;  # enveloping goal grasps chosen by hand, below
+        *) manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 \
+             --runs-dir "$runs" -q ;;
+      esac ;;
     *)
       [ "$name" = marker ] || \
         manip record-grasp "$name" --hand barrett --sample 20 --verify --runs-dir "$runs" -q ;;
   esac
-  # where sampling finds no Barrett grasp, goal grasps chosen by hand (the paper's were demonstrated)
+  # goal grasps chosen by hand (the paper's were demonstrated): where sampling finds no
+  # Barrett grasp, and enveloping grasps that tolerate more pose error than sampled pinches
+  # (docs/tactile.md, "Goal regions"); side grasps start 17 cm back so that the open
+  # fingers (12.5 cm) clear the object as the hand comes down to the pregrasp
   case "$name" in
+    can) manip record-grasp can --hand barrett --grasp "0.04 0 0.055 0 -1.5708 0" \
+           --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
+    bottle) manip record-grasp bottle --hand barrett --grasp "0.038 0 0.07 0 -1.5708 0" \
+           --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
+    drill) manip record-grasp drill --hand barrett --grasp "0.02 0 0.235 3.14159 0 0" \
+           --pregrasp-offset 0.15 --verify --runs-dir "$runs" -q ;;
     mug) manip record-grasp mug --hand barrett --grasp "0 0 0.14 3.14159 0 0" \
            --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q ;;
     cooler) manip record-grasp cooler --hand barrett --grasp "0 0.02 0.29 1.5708 0 0" \
-           --verify --runs-dir "$runs" -q ;;
+           --pregrasp-offset 0.25 --verify --runs-dir "$runs" -q ;;
     pitcher) manip record-grasp pitcher --hand barrett --grasp "-0.2 0 0.135 0 1.5708 0" \
            --verify --runs-dir "$runs" -q ;;
+  esac
+  # the tactile objects' goal regions, measured with the trial's own goal grasp; the most
+  # tolerant grasp becomes the goal grasp (a grasp that tolerates no tried error keeps
+  # the default region, and the command says so)
+  case " $TACTILE " in
+    *" $name "*)
+      manip record-grasp "$name" --hand barrett --goal-region auto --runs-dir "$runs" -q || \
+        echo "$name: no Barrett grasp tolerated a measured pose error; default goal region" ;;
   esac
 done
 rm -rf "$runs"
