@@ -9,17 +9,11 @@ app = typer.Typer()
 MODES = ("static", "dynamic")
 
 
-def wilson(successes: int, n: int, z: float = 1.96) -> list[float]:
+def wilson(successes: int, n: int) -> list[float]:
     """95% Wilson score interval of a success rate ([low, high]; [0, 1] for n = 0)."""
-    import math
+    from manipcli.analysis.stats import wilson as interval
 
-    if n == 0:
-        return [0.0, 1.0]
-    p = successes / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return [round(max(0.0, c - h), 4), round(min(1.0, c + h), 4)]
+    return [round(v, 4) for v in interval(successes, n)]
 
 
 def summarize(records: list[dict]) -> dict:

@@ -15,35 +15,26 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.stats
+
+from manipcli.analysis import stats
 
 
-def wilson_interval(successes, trials, confidence: float = 0.95):
-    """Wilson score interval of a binomial proportion; arrays broadcast. (lo, hi)."""
-    k = np.asarray(successes, dtype=float)
-    n = np.asarray(trials, dtype=float)
-    zq = scipy.stats.norm.ppf(0.5 + confidence / 2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = k / n
-        denom = 1 + zq**2 / n
-        centre = (p + zq**2 / (2 * n)) / denom
-        half = zq * np.sqrt(p * (1 - p) / n + zq**2 / (4 * n**2)) / denom
-    lo = np.where(n > 0, np.clip(centre - half, 0, 1), 0.0)
-    hi = np.where(n > 0, np.clip(centre + half, 0, 1), 1.0)
-    return lo, hi
+def _vectorised(interval):
+    """A scalar binomial interval of ``manipcli.analysis.stats`` over broadcast arrays."""
+
+    def over_arrays(successes, trials, confidence: float = 0.95):
+        k, n = np.broadcast_arrays(np.asarray(successes), np.asarray(trials))
+        pairs = [interval(int(a), int(b), confidence) for a, b in zip(k.ravel(), n.ravel())]
+        bounds = np.array(pairs, dtype=float).reshape(k.shape + (2,))
+        return bounds[..., 0], bounds[..., 1]
+
+    over_arrays.__doc__ = f"{interval.__doc__.splitlines()[0]} Arrays broadcast: (lo, hi)."
+    return over_arrays
 
 
-def clopper_pearson_interval(successes, trials, confidence: float = 0.95):
-    """Exact (Clopper–Pearson) interval of a binomial proportion; arrays broadcast."""
-    k = np.asarray(successes, dtype=float)
-    n = np.asarray(trials, dtype=float)
-    a = 1 - confidence
-    with np.errstate(invalid="ignore"):
-        lo = np.where(k > 0, scipy.stats.beta.ppf(a / 2, k, n - k + 1), 0.0)
-        hi = np.where(k < n, scipy.stats.beta.ppf(1 - a / 2, k + 1, n - k), 1.0)
-    lo = np.where(n > 0, lo, 0.0)
-    hi = np.where(n > 0, hi, 1.0)
-    return lo, hi
+#: Wilson score and exact (Clopper–Pearson) intervals, exactly 0 / 1 at the extremes
+wilson_interval = _vectorised(stats.wilson)
+clopper_pearson_interval = _vectorised(stats.clopper_pearson)
 
 
 def _check(predicted, outcome) -> tuple[np.ndarray, np.ndarray]:
