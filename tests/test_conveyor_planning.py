@@ -211,9 +211,7 @@ def test_grasps_prefer_a_base_turn_to_the_bin():
 
 def test_cartesian_line_keeps_the_hand_on_the_line():
     layout, site, arm = _far_arm()
-    q0 = panda.ik(
-        _pose(site.workspace_centre + [0.0, 0.0, 0.2]), panda.WAIT, site.T_world_base
-    )
+    q0 = panda.ik(_pose(site.workspace_centre + [0.0, 0.0, 0.2]), panda.WAIT, site.T_world_base)
     assert q0 is not None
     T0 = arm.kinematics.fk(q0)
     T1 = T0.copy()

@@ -64,7 +64,7 @@ def test_every_object_has_a_verified_barrett_goal_grasp(resolved):
 
     lacking = {n for n in SPECS if not has_barrett(n)}
     assert not lacking
-    assert TACTILE <= set(SPECS)
+    assert set(SPECS) >= TACTILE
 
 
 @pytest.mark.parametrize("name", SPECS)

@@ -40,7 +40,6 @@ from manipcli.extension_points import Planner, PlanningProblem, PlanResult
 from manipcli.grasps.database import Grasp
 from manipcli.transforms import rot_z
 
-
 #: |cos| of the closing axis against the belt direction below which a grasp of a moving
 #: object counts as "across its motion" (preferred when there is one)
 ACROSS_MOTION = 0.5

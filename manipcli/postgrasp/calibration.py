@@ -24,7 +24,9 @@ def _vectorised(interval):
 
     def over_arrays(successes, trials, confidence: float = 0.95):
         k, n = np.broadcast_arrays(np.asarray(successes), np.asarray(trials))
-        pairs = [interval(int(a), int(b), confidence) for a, b in zip(k.ravel(), n.ravel())]
+        pairs = [
+            interval(int(a), int(b), confidence) for a, b in zip(k.ravel(), n.ravel(), strict=True)
+        ]
         bounds = np.array(pairs, dtype=float).reshape(k.shape + (2,))
         return bounds[..., 0], bounds[..., 1]
 
