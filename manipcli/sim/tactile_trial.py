@@ -306,7 +306,6 @@ def goal_grasp_trial(trial: Trial) -> dict[str, Any]:
     import dataclasses
 
     from manipcli.objects.model import load_model
-    from manipcli.sim.tactile import execute_wrt
     from manipcli.sim.world import World
     from manipcli.tactile.wrt import WRT
     from manipcli.transforms import T_planar
@@ -329,21 +328,7 @@ def goal_grasp_trial(trial: Trial) -> dict[str, Any]:
         wrt = dataclasses.replace(wrt, T_world_home=T_world_est @ wrt.waypoints[0])
         state = hand.spawn(world, wrt.T_world_home)
 
-        def execute(w: Any, T_est: np.ndarray, before_close: Any = None):
-            return execute_wrt(
-                world,
-                hand,
-                state,
-                w,
-                T_est,
-                body,
-                rng,
-                speed=p["speed"],
-                only_object=True,
-                guard=p["guard"],
-                before_close=before_close,
-            )
-
+        execute = _executor(world, hand, state, body, rng, p)
         judged = run_goal_grasp(world, hand, state, wrt, T_world_est, body, execute)
     reason = judge(judged)
     return {
@@ -356,13 +341,35 @@ def goal_grasp_trial(trial: Trial) -> dict[str, Any]:
     }
 
 
+def _executor(world: Any, hand: Any, state: Any, body: int, rng: Any, p: dict) -> Any:
+    """``execute(wrt, T_est, before_close=None)``: a WRT run in ``world`` as a trial runs it
+    (guarded moves sensing only the object, the payload's speed and guard)."""
+    from manipcli.sim.tactile import execute_wrt
+
+    def execute(wrt: Any, T_est: np.ndarray, before_close: Any = None):
+        return execute_wrt(
+            world,
+            hand,
+            state,
+            wrt,
+            T_est,
+            body,
+            rng,
+            speed=p["speed"],
+            only_object=True,
+            guard=p["guard"],
+            before_close=before_close,
+        )
+
+    return execute
+
+
 def tactile_trial(trial: Trial) -> dict[str, Any]:
     """Simulate one episode; the JSON-ready record (``success``, ``failure``, steps…).
 
     The record's ``_scenes`` holds the belief snapshots (``foxglove.SceneUpdate``) for
     the caller to write on its own channel; it is not part of the trial record.
     """
-    from manipcli.sim.tactile import execute_wrt
     from manipcli.sim.world import World
     from manipcli.tactile.episode import run_episode
     from manipcli.tactile.grid import compose
@@ -388,20 +395,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
         goal = ctx.wrts[ctx.goal]
         state = hand.spawn(world, goal.T_world_home)
 
-        def execute(wrt: Any, T_est: np.ndarray, before_close: Any = None):
-            return execute_wrt(
-                world,
-                hand,
-                state,
-                wrt,
-                T_est,
-                body,
-                rng,
-                speed=p["speed"],
-                only_object=True,
-                guard=p["guard"],
-                before_close=before_close,
-            )
+        execute = _executor(world, hand, state, body, rng, p)
 
         def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
             out = run_goal_grasp(world, hand, state, wrt, T_est, body, execute)
