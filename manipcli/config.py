@@ -437,15 +437,16 @@ class ConveyorConfig(Section):
     planner: str = Field(
         "ompl", description="Planner plugin (manip.planners): ompl, ompl:ALGORITHM or arastar."
     )
-    planning_time: float = Field(
-        0.2, gt=0, description="Time limit of one planner call (s)."
-    )
+    planning_time: float = Field(0.2, gt=0, description="Time limit of one planner call (s).")
     speed_scale: float = Field(
         1.0, gt=0, le=1, description="Fraction of the Panda's velocity/acceleration/jerk limits."
     )
     chase_angle_deg: float = Field(
-        60.0, ge=0, le=180, description="Reject grasps approaching within this angle of the "
-        "object's velocity (chase grasps)."
+        60.0,
+        ge=0,
+        le=180,
+        description="Reject grasps approaching within this angle of the "
+        "object's velocity (chase grasps).",
     )
     upright_tolerance_deg: float = Field(
         15.0, gt=0, description="Largest tilt of the grasped object while placing (degrees)."
@@ -460,15 +461,19 @@ class ConveyorConfig(Section):
         0.08, ge=0, description="Objects enter at a lateral offset uniform in ±entry_y (m)."
     )
     static_region: float = Field(
-        0.06, ge=0, description="Static mode: objects placed uniformly within ±this of the "
-        "workspace centre in x and y (m)."
+        0.06,
+        ge=0,
+        description="Static mode: objects placed uniformly within ±this of the "
+        "workspace centre in x and y (m).",
     )
     detect_timeout: float = Field(
         2.0, gt=0, description="Static mode: give up when no track is reported within (s)."
     )
     perception_latency: float = Field(
-        0.0, ge=0, description="Latency model: least time a frame's processing takes (s); "
-        "the simulation advances by max(this, the measured time)."
+        0.0,
+        ge=0,
+        description="Latency model: least time a frame's processing takes (s); "
+        "the simulation advances by max(this, the measured time).",
     )
     planning_latency: float = Field(
         0.0, ge=0, description="Latency model: least time a planning round takes (s)."
@@ -476,9 +481,7 @@ class ConveyorConfig(Section):
     clouds_per_pick: int = Field(
         4, ge=0, description="Decimated point clouds per pick written to the run."
     )
-    cloud_points: int = Field(
-        1500, ge=10, description="Points per logged cloud (decimated)."
-    )
+    cloud_points: int = Field(1500, ge=10, description="Points per logged cloud (decimated).")
     perception: PerceptionConfig = PerceptionConfig()
 
 
