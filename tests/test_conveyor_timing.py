@@ -12,6 +12,7 @@ from manipcli.conveyor.timing import (
     limits,
     pick_feasible,
     time_parameterize,
+    trajectory_valid,
 )
 
 
@@ -45,6 +46,83 @@ def test_segments_stay_on_the_planned_straight_line():
     off_line = q - (a + s[:, None] * (b - a))
     assert np.max(np.abs(off_line)) < 1e-6  # phase synchronisation: no corner cutting
     assert np.all(np.diff(s) >= -1e-9)  # and monotone along it
+
+
+def _hand_line(n: int = 6) -> np.ndarray:
+    """Joints of n + 1 hand poses 12 cm apart on a straight hand line (the shape of a
+    retreat or a descent): a bowed joint path."""
+    T = panda.fk(panda.WAIT)
+    path = [panda.WAIT]
+    for k in range(1, n + 1):
+        Tk = T.copy()
+        Tk[:3, 3] += np.array([0.0, 0.0, 0.05]) * k
+        path.append(panda.ik(Tk, path[-1]))
+    return np.array(path)
+
+
+class _Counting:
+    """A validity checker that accepts everything (or nothing) and counts the checks."""
+
+    def __init__(self, answer: bool) -> None:
+        self.answer, self.calls = answer, 0
+
+    def batch(self, Q):
+        self.calls += len(Q)
+        return np.full(len(Q), self.answer)
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.4])
+def test_moving_through_waypoints_is_faster_within_the_limits(scale):
+    path = _hand_line()
+    rest = time_parameterize(path, scale)
+    checker = _Counting(True)
+    through = time_parameterize(path, scale, checker)
+    assert checker.calls > 0
+    assert through.duration < 0.9 * rest.duration
+    vmax, amax, _ = limits(scale)
+    dt = 2e-4
+    t, q, v = through.sample_uniform(dt)
+    assert np.allclose(q[0], path[0]) and np.allclose(q[-1], path[-1], atol=1e-9)
+    assert np.allclose(v[0], 0.0) and np.allclose(v[-1], 0.0, atol=1e-9)
+    assert np.all(np.abs(v) <= vmax * (1 + 1e-6))
+    a = np.diff(v, axis=0) / np.diff(t)[:, None]
+    assert np.all(np.abs(a) <= amax * 1.02)
+    # it passes every waypoint (moving), in order
+    dist = np.linalg.norm(q[:, None, :] - path[None], axis=2)
+    hits = np.argmin(dist, axis=0)
+    assert np.all(dist[hits, np.arange(len(path))] < 1e-3)
+    assert np.all(np.diff(hits) > 0)
+    # jerk, from the segments' own accelerations
+    _, _, jmax = limits(scale)
+    for seg in through.segments:
+        ts = np.arange(0.0, seg.duration, 1e-4)
+        acc = np.array([np.asarray(seg.at_time(float(x))[2], dtype=float) for x in ts])
+        assert np.all(np.abs(np.diff(acc, axis=0)) / 1e-4 <= jmax * 1.05)
+    # and the hand stays on its straight line (the spline through a bowed joint path)
+    hand = panda.link_frames_batch(q)[:, 7, :3, 3]
+    start = panda.fk(path[0])[:3, 3]
+    assert np.max(np.linalg.norm(hand[:, :2] - start[:2], axis=1)) < 0.005
+
+
+def test_moving_through_falls_back_to_stopping_when_the_checker_refuses():
+    path = _hand_line()
+    rest = time_parameterize(path)
+    refused = time_parameterize(path, 0.8, _Counting(False))
+    through = time_parameterize(path, 0.8, _Counting(True))
+    assert not trajectory_valid(through, _Counting(False), 0.02)
+    assert refused.duration == pytest.approx(rest.duration)
+    for i in range(1, len(path)):
+        qi, vi = refused.sample(refused.time_at_waypoint(i))
+        assert np.allclose(qi, path[i], atol=1e-6) and np.allclose(vi, 0.0, atol=1e-6)
+
+
+def test_moving_through_stops_at_sharp_turns():
+    a = panda.WAIT
+    b = a + np.array([0.4, 0, 0, 0, 0, 0, 0])
+    c = b + np.array([0, 0, 0, 0, 0.4, 0, 0])  # a right angle in joint space
+    traj = time_parameterize(np.array([a, b, c]), 0.8, _Counting(True))
+    qb, vb = traj.sample(traj.time_at_waypoint(1))
+    assert np.allclose(qb, b, atol=1e-6) and np.allclose(vb, 0.0, atol=1e-6)
 
 
 def test_full_speed_is_faster_and_scales():

@@ -160,6 +160,23 @@ def test_new_object_gets_a_new_track_with_the_running_velocity():
     assert not new.reported and old.reported
 
 
+def test_a_bad_first_detection_does_not_poison_the_velocity_new_tracks_inherit():
+    # an object entering half seen: its first detection lies 2 cm ahead of the truth, so
+    # its first track's velocity has the wrong sign; that track is lost, and the next
+    # detections must still become one track, reported at the belt's velocity
+    rng = np.random.default_rng(5)
+    tracker = Tracker(PerceptionConfig(), BELT)
+    seen = []
+    for k in range(12):
+        t = k / RATE
+        x = 0.9 + SPEED * t + (-0.045 if k == 0 else 0.0)
+        seen.append(tracker.update([_detection(rng, "shoe", x, 0.0, 0.3, C1, t)], t))
+    reported = [tr for tr in seen[-1] if tr.reported]
+    assert len(reported) == 1 and reported[0].n_obs >= 8
+    assert reported[0].vx == pytest.approx(SPEED, abs=0.03)
+    assert tracker.belt_speed == pytest.approx(SPEED, abs=0.03)
+
+
 def test_report_after_three_observations_and_yaw_outliers_ignored():
     rng = np.random.default_rng(3)
     tracker = Tracker(PerceptionConfig(), BELT)

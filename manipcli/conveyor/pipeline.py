@@ -108,6 +108,35 @@ class PickPlan:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+#: how far (m) the hand may stray from a straight hand line (``ArmPlanner.cartesian_line``)
+LINE_TOLERANCE = 0.003
+
+
+class _NearHandPath:
+    """Validity for a motion along a hand path: collision-free by ``col`` and the hand
+    within ``tolerance`` (m) of the polyline through the hand positions of ``path``'s
+    waypoints."""
+
+    def __init__(self, col, T_world_base: np.ndarray, path: np.ndarray, tolerance: float):
+        self.col = col
+        self.T_world_base = T_world_base
+        self.points = panda.link_frames_batch(path, T_world_base)[:, 7, :3, 3]
+        self.tolerance = float(tolerance)
+
+    def batch(self, Q: np.ndarray) -> np.ndarray:
+        hand = panda.link_frames_batch(Q, self.T_world_base)[:, 7, :3, 3]
+        a, b = self.points[:-1], self.points[1:]
+        ab = b - a
+        L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-18)
+        u = np.clip(np.einsum("nsk,sk->ns", hand[:, None] - a[None], ab) / L2, 0.0, 1.0)
+        near = a[None] + u[..., None] * ab[None]
+        d = np.min(np.linalg.norm(hand[:, None] - near, axis=2), axis=1)
+        return (d <= self.tolerance) & np.asarray(self.col.batch(Q), dtype=bool)
+
+    def __call__(self, q: np.ndarray) -> bool:
+        return bool(self.batch(np.asarray(q, dtype=float)[None])[0])
+
+
 def tilt(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Angle (rad) between the world vertical as seen in two hand orientations.
 
@@ -316,7 +345,7 @@ class ArmPlanner:
         info["shortcut_ms"] = 1e3 * (t3 - t2)
         info["planning_ms"] = 1e3 * (t3 - t1)  # planner + shortcutting, as the paper reports
         chosen = tuples[int(result.goal_index)]
-        traj_p = time_parameterize(path, self.speed_scale)
+        traj_p = time_parameterize(path, self.speed_scale, self.collision, self.resolution)
         traj_g = time_parameterize(
             np.array([chosen.q_pregrasp, chosen.q_grasp, chosen.q_postgrasp]), self.speed_scale
         )
@@ -402,7 +431,7 @@ class ArmPlanner:
                     p = np.vstack([lead, shortcut(down, is_valid, self.resolution)])
                     info["method"] += ", down"
                 info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
-                return time_parameterize(p, self.speed_scale), info
+                return time_parameterize(p, self.speed_scale, is_valid, self.resolution), info
         q_drop = self._drop_config(T0, turn, q_post, is_valid, drop)
         if q_drop is None:
             info["reason"] = "no upright drop configuration"
@@ -445,7 +474,7 @@ class ArmPlanner:
                 return None, info
             path = shortcut(result.path, is_valid, self.resolution)
         info["planning_ms"] = 1e3 * (time.perf_counter() - t0)
-        return time_parameterize(path, self.speed_scale), info
+        return time_parameterize(path, self.speed_scale, is_valid, self.resolution), info
 
     def _release_index(self, down: np.ndarray, max_drop: float = 0.08) -> int:
         """Index of the lowest configuration of a descent ``down`` (k, 7) from which the
@@ -517,7 +546,11 @@ class ArmPlanner:
         return None
 
     def cartesian_line(
-        self, q_from: np.ndarray, T_to: np.ndarray, tolerance: float = 0.003, depth: int = 5
+        self,
+        q_from: np.ndarray,
+        T_to: np.ndarray,
+        tolerance: float = LINE_TOLERANCE,
+        depth: int = 5,
     ) -> np.ndarray | None:
         """(k, 7) joints whose joint-space segments keep the hand within ``tolerance`` (m) of
         the straight line from its pose at ``q_from`` to ``T_to`` (same orientation), by
@@ -587,7 +620,9 @@ class ArmPlanner:
         col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
         if len(p) < 2 or not path_valid(p, col, self.resolution):
             return None
-        return time_parameterize(p, self.speed_scale)
+        # moving through the waypoints must keep the hand as near its lines
+        near = _NearHandPath(col, self.T_world_base, p, LINE_TOLERANCE + 0.002)
+        return time_parameterize(p, self.speed_scale, near, self.resolution)
 
     def plan_return(
         self, q_from: np.ndarray, rng: np.random.Generator
@@ -620,6 +655,6 @@ class ArmPlanner:
             if result.path is None:
                 return None, {"reason": "no return path"}
             path = shortcut(result.path, col, self.resolution)
-        return time_parameterize(path, self.speed_scale), {
+        return time_parameterize(path, self.speed_scale, col, self.resolution), {
             "planning_ms": 1e3 * (time.perf_counter() - t0)
         }

@@ -8,9 +8,11 @@ track unobserved (a dropout) or a detection unexplained (a new object). A new tr
 starts at its detection with the sensor's position noise, and inherits the velocity and
 velocity covariance of the best-known track before it, so every object on the belt
 shares one robust running estimate of the belt's velocity (``velocity_``, the
-precision-weighted mean of the reported tracks' velocities). A track is reported after
-``report_after`` observations; its yaw is the RANSAC robust mean (``robust_yaw``) of its
-last ``yaw_history`` yaw estimates, modulo the object's symmetry period.
+precision-weighted mean of the reported tracks' velocities; before any is reported, the
+best unreported track's, forgotten for the prior again once that track is lost). A track
+is reported after ``report_after`` observations; its yaw is the RANSAC robust mean
+(``robust_yaw``) of its last ``yaw_history`` yaw estimates, modulo the object's symmetry
+period.
 """
 
 from __future__ import annotations
@@ -145,6 +147,8 @@ class Tracker:
         # the running velocity estimate new tracks inherit
         self.velocity_ = np.zeros(2)
         self.velocity_cov_ = np.eye(2) * config.initial_velocity_sigma**2
+        # the unreported track the estimate comes from (None: the prior, or reported ones)
+        self._velocity_from: int | None = None
 
     @property
     def belt_speed(self) -> float:
@@ -227,12 +231,23 @@ class Tracker:
         independent), or the best-known track's until one is reported."""
         pool = [tr for tr in observed if tr.reported] or [tr for tr in observed if tr.n_obs >= 2]
         if not pool:
+            if self._velocity_from is not None and all(
+                tr.id != self._velocity_from for tr in observed
+            ):
+                # it came from a track of two observations that is lost now: one bad
+                # detection (an object entering half seen) may have given it; new tracks
+                # start from the prior again, or they would all inherit it and never match
+                self.velocity_ = np.zeros(2)
+                self.velocity_cov_ = np.eye(2) * self.config.initial_velocity_sigma**2
+                self._velocity_from = None
             return
         if not any(tr.reported for tr in pool):
             best = min(pool, key=lambda tr: float(np.trace(tr.P[2:, 2:])))
             self.velocity_ = np.array([best.vx, best.vy])
             self.velocity_cov_ = best.P[2:, 2:].copy()
+            self._velocity_from = best.id
             return
+        self._velocity_from = None
         info = np.zeros((2, 2))
         weighted = np.zeros(2)
         for tr in pool:

@@ -222,7 +222,8 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 detected_at = t_captured
                 rec["t_detect"] = t_captured - t_spawn
             track = max(reported, key=lambda tr: tr.n_obs)
-            rec["belt_speed_estimate"] = tracker.belt_speed
+            rec["belt_speed_at_decision"] = tracker.belt_speed
+            rec["belt_speed_estimate"] = tracker.belt_speed  # until the last frame, below
             t_now = t_ready
             # arms in the order the object reaches them (static: its own arm first)
             order = list(range(len(layout.arms)))
@@ -344,6 +345,8 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                         if again.t_pred is not None:
                             rec["retimed_ms"] = 1e3 * (again.t_pred - arrival.t_pred)
                             t_pred = again.t_pred
+        # the running estimate after every frame the object was seen in on its way
+        rec["belt_speed_estimate"] = tracker.belt_speed
         tracker.remove(track_id)
         rec["wait"] = max(0.0, world.time - plan.d_pregrasp - t_now)
         t_close = (
