@@ -438,6 +438,12 @@ class ConveyorConfig(Section):
         "ompl", description="Planner plugin (manip.planners): ompl, ompl:ALGORITHM or arastar."
     )
     planning_time: float = Field(0.2, gt=0, description="Time limit of one planner call (s).")
+    place_planning_time: float = Field(
+        2.0,
+        gt=0,
+        description="Time limit of a planner call for an upright place path (s): the "
+        "upright constraint leaves a narrow passage; the arm holds the object meanwhile.",
+    )
     speed_scale: float = Field(
         1.0, gt=0, le=1, description="Fraction of the Panda's velocity/acceleration/jerk limits."
     )

@@ -54,4 +54,34 @@ run dynamic-ompl --mode dynamic --belt-speed 0.33 --planner ompl
 run dynamic-arastar --mode dynamic --belt-speed 0.33 "${arastar[@]}"
 
 manip analyse "$out" --report "$report" -q
+# what the tables cannot say: how this setting differs from the paper's (the figures above
+# are measured; this part is the same whatever they are)
+cat >> "$report" <<'NOTES'
+
+## Where manip's set-up differs from the paper's
+
+- **The robot.** Two Franka Pandas (7-DOF, published velocity, acceleration and jerk
+  limits) with parallel-jaw hands instead of the PR2's arms. The paper's 6.7 s per static
+  pick was limited by the PR2's arm speed; the Panda moves faster, so the cycle here is
+  set by the motions between belt, bin and waiting pose, and by the holds for the fingers
+  to close and open.
+- **Perception runs on rendered frames** (pybullet's TinyRenderer, 640×480 with a
+  Kinect-like depth noise model), on the CPU; the paper's 53 ms per frame used a GPU.
+  Rendering is the sensor and is not charged; processing is, and the belt keeps moving
+  meanwhile.
+- **Time is honest but load-dependent.** The simulation advances by the measured wall
+  time of perception and planning, so the same command on a loaded machine misses more
+  moving objects. The timing figures above were measured on a 2-core machine shared
+  with other jobs: the benchmarks (`python -m benchmarks`) measure the same code alone.
+- **Success is stricter**: a pick counts only when the object ends in the bin once the
+  arm is back at its waiting pose (the paper counted a completed pick-and-place). Objects
+  hooked on the hand and carried out of the bin (a basket's handle, a candlestick's cup)
+  count as `dropped`.
+- **Objects and grasps** are manip's models of the paper's object set and grasps
+  sampled and verified in pybullet (`manip record-grasp`), not the paper's database.
+- **Deviations of method** (docs/conveyor.md, "Deviations from the paper"): upright
+  constraint as tilt of the vertical (yaw free), ARA* lattice in rotation-vector
+  coordinates, lateral velocity ignored in the arrival prediction, re-timing from newer
+  tracks during the wait, and motions through the waypoints of hand lines.
+NOTES
 echo "wrote $report"

@@ -180,6 +180,7 @@ class ArmPlanner:
         drop_point: np.ndarray | None = None,
         margin: float = 0.01,
         time_limit: float = 0.2,
+        place_time_limit: float = 2.0,
         speed_scale: float = 1.0,
         chase_angle: float = np.deg2rad(60.0),
         upright_tolerance: float = np.deg2rad(15.0),
@@ -198,6 +199,7 @@ class ArmPlanner:
         self.q_wait = np.asarray(q_wait, dtype=float)
         self.drop_point = drop_point
         self.time_limit = float(time_limit)
+        self.place_time_limit = float(place_time_limit)
         self.speed_scale = float(speed_scale)
         self.chase_angle = float(chase_angle)
         self.upright_tolerance = float(upright_tolerance)
@@ -465,7 +467,7 @@ class ArmPlanner:
                 lower=panda.LOWER,
                 upper=panda.UPPER,
                 is_valid=is_valid,
-                time_limit=max(self.time_limit, 0.5),
+                time_limit=self.place_time_limit,
                 resolution=self.resolution,
             )
             result = self.planner.plan(problem, rng)

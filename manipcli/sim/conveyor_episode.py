@@ -119,6 +119,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 drop_point=site.drop_point,
                 margin=cfg.collision_margin,
                 time_limit=cfg.planning_time,
+                place_time_limit=cfg.place_planning_time,
                 speed_scale=cfg.speed_scale,
                 chase_angle=math.radians(cfg.chase_angle_deg),
                 upright_tolerance=math.radians(cfg.upright_tolerance_deg),
