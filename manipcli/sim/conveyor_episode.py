@@ -194,7 +194,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
             cam_state["t_frame"] = frame.t + period * max(
                 1, math.ceil((t_ready - frame.t) / period - 1e-9)
             )
-            cam_state["latest"] = (t_ready, tracks)
+            cam_state["latest"] = (t_ready, tracks, frame.t)
             return frame.t, tracks, t_ready
 
         def on_step() -> None:
@@ -224,7 +224,8 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 rec["t_detect"] = t_captured - t_spawn
             track = max(reported, key=lambda tr: tr.n_obs)
             rec["belt_speed_at_decision"] = tracker.belt_speed
-            rec["belt_speed_estimate"] = tracker.belt_speed  # until the last frame, below
+            # then after the last frame that saw the object on its way (below)
+            rec["belt_speed_estimate"] = tracker.belt_speed
             t_now = t_ready
             # arms in the order the object reaches them (static: its own arm first)
             order = list(range(len(layout.arms)))
@@ -332,6 +333,9 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
             if latest is not None and latest is not seen and world.time >= latest[0]:
                 seen = latest
                 for tr in latest[1]:
+                    if tr.id == track_id and tr.t_obs == latest[2]:
+                        # the running estimate after a frame that saw the object
+                        rec["belt_speed_estimate"] = tracker.belt_speed
                     if tr.id == track_id:
                         again = predict_arrival(
                             tr.x,
@@ -346,8 +350,6 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                         if again.t_pred is not None:
                             rec["retimed_ms"] = 1e3 * (again.t_pred - arrival.t_pred)
                             t_pred = again.t_pred
-        # the running estimate after every frame the object was seen in on its way
-        rec["belt_speed_estimate"] = tracker.belt_speed
         tracker.remove(track_id)
         rec["wait"] = max(0.0, world.time - plan.d_pregrasp - t_now)
         t_close = (

@@ -148,8 +148,9 @@ class SimulateConveyor(TrialKind):
             "waiting configuration, simulated time); "
             "perception per processed frame, rendering excluded; planning per planner "
             "call, shortcutting included; localization = distance of the picked object's "
-            "detections to its true position; belt speed = the tracker's estimate at the "
-            "decision (mean ± std over picks)",
+            "detections to its true position; belt speed = the tracker's running estimate "
+            "after the last frame that saw the object before the grasp (mean ± std over "
+            "picks; runs before 2026-12-17: at the decision or after the last frame)",
         )
 
     def paper_table(self, figures: list[dict], keys: list[str]) -> Table:
