@@ -23,7 +23,7 @@ for name in "${names[@]}"; do
   case " $TACTILE " in
     *" $name "*)
       case "$name" in
-        can|bottle|drill|cooler) ;;  # enveloping goal grasps chosen by hand, below
+        can|bottle|drill|cooler) ;;  # goal grasps chosen by hand, below
         *) manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 \
              --runs-dir "$runs" -q ;;
       esac ;;
@@ -36,8 +36,11 @@ for name in "${names[@]}"; do
   # (docs/tactile.md, "Goal regions"); side grasps start 17 cm back so that the open
   # fingers (12.5 cm) clear the object as the hand comes down to the pregrasp
   case "$name" in
-    can) manip record-grasp can --hand barrett --grasp "0.04 0 0.055 0 -1.5708 0" \
-           --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
+    # the can from above, spread 60°: the three fingers stand around it, so it tolerates
+    # about 1.4 cm in every direction (a side grasp: 0.7 cm across its fingers); the can
+    # sits 6 mm towards F1/F2, whose inner faces are farther from the palm centre
+    can) manip record-grasp can --hand barrett --grasp "0 -0.0061 0.126 3.14159 0 3.14159" \
+           --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
     bottle) manip record-grasp bottle --hand barrett --grasp "0.038 0 0.07 0 -1.5708 0" \
            --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
     drill) manip record-grasp drill --hand barrett --grasp "0.02 0 0.235 3.14159 0 0" \

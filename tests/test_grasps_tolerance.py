@@ -24,7 +24,9 @@ def box_verifier(hx, hy, ht, calls=None):
 
 
 def test_the_region_is_the_largest_tried_error_inside_the_true_one_with_a_margin():
-    t = measure_tolerance(box_verifier(0.02, 0.01, 0.3), 2 * math.pi, steps=6, margin=0.8)
+    t = measure_tolerance(
+        box_verifier(0.02, 0.01, 0.3), 2 * math.pi, steps=6, margin=0.8, refine=0
+    )
     # errors tried at 1/6 .. 6/6 of (4 cm, 4 cm, 0.6 rad): the last ones before failing
     assert t.box == pytest.approx((0.04 * 2 / 6, 0.04 / 6, 0.6 * 2 / 6))
     assert (t.region.x, t.region.y, t.region.theta) == pytest.approx(tuple(0.8 * b for b in t.box))
@@ -64,7 +66,7 @@ def test_an_error_the_grasp_saw_larger_than_the_one_applied_is_not_tolerated():
         return [(True, None, (-0.09 if abs(e[1]) > 0.01 else e[0], e[1], e[2])) for e in errors]
 
     t = measure_tolerance(run, 2 * math.pi, steps=6)
-    assert t.box[1] == pytest.approx(0.04 / 6)  # the last y error before the stops
+    assert 0.01 - 0.04 / 6 / 8 <= t.box[1] <= 0.01  # the last y error before the stops
     assert t.box[0] == pytest.approx(0.04) and t.box[2] == pytest.approx(0.6)
     rejected = [why for e, ok, why in t.tried if not ok]
     assert rejected and set(rejected) == {"error seen larger"}
@@ -74,7 +76,33 @@ def test_an_error_the_grasp_saw_larger_than_the_one_applied_is_not_tolerated():
 
 
 def test_a_grasp_tighter_than_one_step_gets_a_finer_search():
-    # y tolerates 3 mm: less than the first step (4 cm / 6), more than a quarter of it
-    t = measure_tolerance(box_verifier(0.03, 0.003, 0.5), 2 * math.pi, steps=6)
-    assert t.box[1] == pytest.approx(0.04 / 6 / 4)
-    assert t.region.y > 0 and t.box[0] == pytest.approx(0.04 * 4 / 6)
+    # y tolerates 3 mm: less than the first step (4 cm / 6); bisection finds it to 1/8 step
+    t = measure_tolerance(box_verifier(0.03, 0.003, 0.5), 2 * math.pi, steps=6, refine=3)
+    assert 0.003 - 0.04 / 6 / 8 <= t.box[1] < 0.003
+    assert t.region.y > 0
+    coarse = measure_tolerance(box_verifier(0.03, 0.003, 0.5), 2 * math.pi, steps=6, refine=0)
+    assert coarse.box[1] == 0.0  # without it, a grasp tighter than one step gets nothing
+
+
+def test_bisection_finds_each_cliff_between_the_steps():
+    true = (0.0205, 0.011, 0.27)
+    for refine in (1, 3, 5):
+        t = measure_tolerance(box_verifier(*true), 2 * math.pi, steps=6, refine=refine)
+        steps = (0.04 / 6, 0.04 / 6, 0.6 / 6)
+        for a in range(3):
+            # the last held error is below the true edge, within a 2^-refine step of it
+            assert true[a] - steps[a] / 2**refine <= t.box[a] < true[a]
+
+
+def test_only_the_coupled_axes_shrink():
+    # x is independent; y and θ add up (a yaw of 0.1 rad costs 1 cm sideways)
+    def run(errors):
+        return [
+            (abs(e[0]) < 0.03 and abs(e[1]) + 0.1 * abs(e[2]) < 0.012 and abs(e[2]) < 0.3, None)
+            for e in errors
+        ]
+
+    t = measure_tolerance(run, 2 * math.pi, steps=6)
+    assert 0.03 - 0.04 / 6 / 8 <= t.box[0] < 0.03  # x keeps what it tolerates alone
+    assert t.box[1] + 0.1 * t.box[2] < 0.012  # the corners hold
+    assert t.box[1] > 0 and t.box[2] > 0

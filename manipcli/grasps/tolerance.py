@@ -16,11 +16,13 @@ larger, per axis, than the applied one plus one step, so that every error inside
 region is one the trial's judge also finds inside. Then:
 
 1. along each axis and each sign, errors at ``steps`` evenly spaced fractions of the
-   largest half-width tried; the axis' half-width is the last error before the first
-   failure, the smaller of the two signs (when the first step fails, a half and a
-   quarter of it are tried);
-2. the box of those half-widths is checked at its eight corners; while a corner fails,
-   the box shrinks by ``shrink`` (at most ``rounds`` times);
+   largest half-width tried, then ``refine`` bisections between the last error held
+   and the first failure; the axis' half-width is the last error held, the smaller of
+   the two signs;
+2. the box of those half-widths is checked at its eight corners; while a corner fails
+   (at most ``rounds`` times), the axes of every pair whose own corners (the third
+   axis at 0) fail shrink by ``shrink``, all three when every pair holds — so an axis
+   that adds to no other's error keeps what it tolerates alone;
 3. the goal region is ``margin`` times the box (a margin for what the tries between the
    steps and inside the box did not test).
 
@@ -80,6 +82,7 @@ def measure_tolerance(
     shrink: float = 0.8,
     rounds: int = 8,
     margin: float = 0.8,
+    refine: int = 3,
 ) -> Tolerance:
     """The goal region of one grasp; ``run(errors)`` verifies the grasp at each error.
 
@@ -120,49 +123,69 @@ def measure_tolerance(
     tried = [(e, ok, why) for e, (ok, why) in zip(errors, outcomes, strict=True)]
     held = np.array([ok for ok, _ in outcomes], dtype=bool).reshape(len(axes), 2, steps)
     box = [0.0, 0.0, 0.0 if theta_period > 0 else math.pi]
+    # per axis and sign: the largest error held before the first failure (lo) and that
+    # failure (hi; None when every step held)
+    lo: dict[tuple[int, float], float] = {}
+    hi: dict[tuple[int, float], float | None] = {}
     for i, a in enumerate(axes):
-        # per sign: the largest error before the first failure (0 if the first fails)
-        reach = [
-            float(cap[a] * fractions[: int(np.argmin(row))][-1:].sum())
-            if not row.all()
-            else float(cap[a])
-            for row in held[i]
-        ]
-        box[a] = min(reach)
-    # an axis whose first step already fails: finer steps below it (a tight grasp still
-    # tolerates some error, just less than one step)
-    fine = [f / steps for f in (0.25, 0.5)]
-    retry = [a for a in axes if box[a] <= 0]
-    finer = [
-        tuple(sign * f * cap[a] if b == a else 0.0 for b in range(3))
-        for a in retry
-        for sign in (1.0, -1.0)
-        for f in fine
-    ]
-    if finer:
-        results = judged(finer, run(finer))  # type: ignore[arg-type]
-        tried += [(e, ok, why) for e, (ok, why) in zip(finer, results, strict=True)]
-        ok = np.array([r for r, _ in results], dtype=bool).reshape(len(retry), 2, len(fine))
-        for i, a in enumerate(retry):
-            reach = []
-            for row in ok[i]:
-                first_fail = int(np.argmin(row)) if not row.all() else len(fine)
-                reach.append(float(cap[a] * fine[first_fail - 1]) if first_fail else 0.0)
-            box[a] = min(reach)
-    for _ in range(rounds):
-        if min(box[a] for a in axes) <= 0:
+        for j, sign in enumerate((1.0, -1.0)):
+            row = held[i, j]
+            first_fail = int(np.argmin(row)) if not row.all() else steps
+            lo[a, sign] = float(cap[a] * fractions[first_fail - 1]) if first_fail else 0.0
+            hi[a, sign] = float(cap[a] * fractions[first_fail]) if first_fail < steps else None
+    # bisection between the last held error and the first failure (the cliff of a tight
+    # grasp is rarely on a step: a fingertip lands on the object at (opening - width) / 2)
+    for _ in range(refine):
+        open_ = [(a, sign) for (a, sign), h in hi.items() if h is not None]
+        if not open_:
             break
-        corners = [
-            tuple(s * box[a] if a in axes else 0.0 for a, s in enumerate(signs))
+        mids = []
+        for a, sign in open_:
+            e = [0.0, 0.0, 0.0]
+            e[a] = sign * 0.5 * (lo[a, sign] + hi[a, sign])  # type: ignore[operator]
+            mids.append(tuple(e))
+        results = judged(mids, run(mids))  # type: ignore[arg-type]
+        tried += [(e, ok, why) for e, (ok, why) in zip(mids, results, strict=True)]
+        for (a, sign), e, (ok, _) in zip(open_, mids, results, strict=True):
+            if ok:
+                lo[a, sign] = abs(e[a])
+            else:
+                hi[a, sign] = abs(e[a])
+    for a in axes:
+        box[a] = min(lo[a, 1.0], lo[a, -1.0])
+    def corners_of(b: list[float], of: Sequence[int]) -> list[tuple[float, float, float]]:
+        out = [
+            tuple(s * b[a] if a in of else 0.0 for a, s in enumerate(signs))
             for signs in itertools.product((1.0, -1.0), repeat=3)
         ]
-        corners = list(dict.fromkeys(corners))  # C∞: θ corners coincide
-        results = judged(corners, run(corners))  # type: ignore[arg-type]
-        tried += [(c, ok, why) for c, (ok, why) in zip(corners, results, strict=True)]
-        if all(ok for ok, _ in results):
+        return list(dict.fromkeys(out))  # type: ignore[arg-type]  # C∞: θ corners coincide
+
+    def holds(sets: list[Sequence[int]]) -> list[bool]:
+        """Whether every corner of the box over each set of axes holds (one batch)."""
+        batch = [corners_of(box, of) for of in sets]
+        flat = [c for cs in batch for c in cs]
+        results = judged(flat, run(flat))
+        tried.extend((c, ok, why) for c, (ok, why) in zip(flat, results, strict=True))
+        out, i = [], 0
+        for cs in batch:
+            out.append(all(ok for ok, _ in results[i : i + len(cs)]))
+            i += len(cs)
+        return out
+
+    pairs = list(itertools.combinations(axes, 2))
+    held_all = min(box[a] for a in axes) > 0 and holds([axes])[0]
+    for _ in range(0 if held_all or min(box[a] for a in axes) <= 0 else rounds):
+        # errors add up (a yaw error moves the far fingers sideways, more so when the
+        # object is also off along the grasp): the axes of the pairs whose corners fail
+        # shrink; when every pair holds, all shrink
+        ok = holds(pairs) if len(pairs) > 1 else [False]
+        coupled = {a for pair, good in zip(pairs, ok, strict=True) if not good for a in pair}
+        coupled = coupled or set(axes)
+        box = [v * shrink if i in coupled else v for i, v in enumerate(box)]
+        if holds([axes])[0]:
+            held_all = True
             break
-        box = [b * shrink if a in axes else b for a, b in enumerate(box)]
-    else:
+    if not held_all:
         box = [0.0 if a in axes else b for a, b in enumerate(box)]
     region = GoalRegion(
         x=margin * box[0],
