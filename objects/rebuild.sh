@@ -41,8 +41,9 @@ for name in "${names[@]}"; do
     # sits 6 mm towards F1/F2, whose inner faces are farther from the palm centre
     can) manip record-grasp can --hand barrett --grasp "0 -0.0061 0.126 3.14159 0 3.14159" \
            --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
-    bottle) manip record-grasp bottle --hand barrett --grasp "0.038 0 0.07 0 -1.5708 0" \
-           --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
+    # the bottle the same way, the palm just above its cap, the fingers around its body
+    bottle) manip record-grasp bottle --hand barrett --grasp "0 -0.0061 0.227 3.14159 0 3.14159" \
+           --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
     drill) manip record-grasp drill --hand barrett --grasp "0.02 0 0.235 3.14159 0 0" \
            --pregrasp-offset 0.15 --verify --runs-dir "$runs" -q ;;
     mug) manip record-grasp mug --hand barrett --grasp "0 0 0.14 3.14159 0 0" \
