@@ -50,7 +50,11 @@ for name in "${names[@]}"; do
            --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q ;;
     cooler) manip record-grasp cooler --hand barrett --grasp "0 0.02 0.29 1.5708 0 0" \
            --pregrasp-offset 0.25 --verify --runs-dir "$runs" -q ;;
-    pitcher) manip record-grasp pitcher --hand barrett --grasp "-0.2 0 0.135 0 1.5708 0" \
+    # the pitcher pinched on its side wall from above (F3 inside, F1/F2 outside), fingers
+    # pre-flexed 0.1 rad: reachable (its handle from behind needs x = -0.3, outside the
+    # workspace), and the 7 mm wall leaves the fingers 3.8 cm either side
+    pitcher) manip record-grasp pitcher --hand barrett --grasp "0.02 0.0565 0.276 3.14159 0 3.14159" \
+           --preshape "f1_prox=0.1,f1_dist=0.0333,f2_prox=0.1,f2_dist=0.0333,f3_prox=0.1,f3_dist=0.0333" \
            --verify --runs-dir "$runs" -q ;;
     # objects/README.md: chaotic (holds at 17 of 25 poses within ±4 mm), so its region is set
     # from the single-axis trials of --goal-region auto, which finds no symmetric box
