@@ -24,9 +24,7 @@ def box_verifier(hx, hy, ht, calls=None):
 
 
 def test_the_region_is_the_largest_tried_error_inside_the_true_one_with_a_margin():
-    t = measure_tolerance(
-        box_verifier(0.02, 0.01, 0.3), 2 * math.pi, steps=6, margin=0.8, refine=0
-    )
+    t = measure_tolerance(box_verifier(0.02, 0.01, 0.3), 2 * math.pi, steps=6, margin=0.8, refine=0)
     # errors tried at 1/6 .. 6/6 of (4 cm, 4 cm, 0.6 rad): the last ones before failing
     assert t.box == pytest.approx((0.04 * 2 / 6, 0.04 / 6, 0.6 * 2 / 6))
     assert (t.region.x, t.region.y, t.region.theta) == pytest.approx(tuple(0.8 * b for b in t.box))

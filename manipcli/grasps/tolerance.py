@@ -153,6 +153,7 @@ def measure_tolerance(
                 hi[a, sign] = abs(e[a])
     for a in axes:
         box[a] = min(lo[a, 1.0], lo[a, -1.0])
+
     def corners_of(b: list[float], of: Sequence[int]) -> list[tuple[float, float, float]]:
         out = [
             tuple(s * b[a] if a in of else 0.0 for a, s in enumerate(signs))
