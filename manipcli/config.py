@@ -240,6 +240,15 @@ class BlindGraspConfig(Section):
     close_seconds: float = Field(
         0.8, gt=0, description="Longest wait for the closing fingers to stop (s)."
     )
+    stop_tol: float = Field(
+        0.005,
+        gt=0,
+        description="The fingers count as stopped when no finger encoder moved more than "
+        "this over the last stop_window (rad).",
+    )
+    stop_window: float = Field(
+        0.05, gt=0, description="Window of the fingers' stop test (s)."
+    )
     hold_seconds: float = Field(
         0.2, gt=0, description="Still hold after the lift, before judging what is held (s)."
     )

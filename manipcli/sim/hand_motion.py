@@ -93,3 +93,31 @@ def wait_fingers(
         if still >= still_needed and i + 1 >= min_steps:
             return True
     return False
+
+
+def wait_encoders(
+    world: World,
+    hand: Hand,
+    state: HandState,
+    *,
+    max_seconds: float,
+    tol: float,
+    window: float = 0.05,
+) -> bool:
+    """Step until no finger encoder has moved by more than ``tol`` rad over the last
+    ``window`` s: the motion-done test of a controller that reads encoders (positions),
+    unlike ``wait_fingers``'s instantaneous joint speeds, which a finger squeezing an
+    object keeps above any small threshold by its jitter. True when the fingers stopped,
+    False after ``max_seconds``.
+    """
+    joints = world.joint_indices(state.body, hand.finger_joints)
+    lag = world.steps_for(window)
+    history = [world.joint_positions(state.body, joints)]
+    for _ in range(world.steps_for(max_seconds)):
+        world.step()
+        history.append(world.joint_positions(state.body, joints))
+        if len(history) > lag:
+            if np.max(np.abs(history[-1] - history[-1 - lag])) <= tol:
+                return True
+            del history[0]
+    return False

@@ -100,8 +100,15 @@ def collect_payload(
     return out
 
 
+@functools.lru_cache(maxsize=16)
+def _plugin_class(kind: str, name: str, target: str | None) -> type:
+    """``plugins.class_for``, once per worker process: reading the entry points costs
+    10-15 ms, as much as 30 physics steps."""
+    return plugins.class_for(kind, name, target)
+
+
 def _hand(payload: dict, rng: np.random.Generator) -> Any:
-    cls = plugins.class_for("hands", payload["hand"], payload.get("hand_target"))
+    cls = _plugin_class("hands", payload["hand"], payload.get("hand_target"))
     config = cls.Config.model_validate(payload["hand_config"])
     try:
         return cls(config, rng=rng)
@@ -215,9 +222,20 @@ def blind_grasp(
     """One open-loop grasp from the bin; (hand state, held objects). Spawns the hand
     on the first call (``state`` None); later calls reuse it. ``pose`` (x, y, yaw) is
     drawn from ``rng`` unless given."""
-    from manipcli.sim.hand_motion import move_linear, wait_fingers
+    from manipcli.sim.hand_motion import move_linear, wait_encoders
 
     g = payload["grasp"]
+
+    def wait() -> None:
+        wait_encoders(
+            world,
+            hand,
+            state,
+            max_seconds=float(g["close_seconds"]),
+            tol=float(g["stop_tol"]),
+            window=float(g["stop_window"]),
+        )
+
     x, y, yaw = grasp_pose(payload, rng) if pose is None else pose
     start = float(g["start_height"])
     T_above = _T_down(x, y, yaw, start)
@@ -227,14 +245,25 @@ def blind_grasp(
         world.set_body_pose(state.body, T_above)
         hand.move_to(world, state, T_above)
         hand.open(world, state)
-        wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]), speed_tol=0.05)
+        wait()
     speed = float(g["speed"])
     move_linear(world, hand, state, _T_down(x, y, yaw, float(g["grasp_height"])), speed=speed)
     hand.close(world, state)
-    # fingers squeezing an object jitter by a few mrad/s: 0.05 rad/s counts as stopped
-    wait_fingers(world, hand, state, max_seconds=float(g["close_seconds"]), speed_tol=0.05)
+    wait()
     T_lift = _T_down(x, y, yaw, float(g["grasp_height"]) + float(g["lift_height"]))
-    move_linear(world, hand, state, T_lift, speed=speed)
+    walls = float(payload["bin"]["wall_height"])
+
+    def nothing_can_be_held() -> str | None:
+        # the whole hand above the walls and every object below their top: nothing is in
+        # the hand, and nothing can rise to it (ground truth, as the judgement itself)
+        if world.aabb(state.body)[0, 2] <= walls:
+            return None
+        if any(world.body_com(b)[2] > walls for b in scene.objects):
+            return None
+        return "empty"
+
+    if move_linear(world, hand, state, T_lift, speed=speed, check=nothing_can_be_held):
+        return state, []  # certainly empty: the rest of the lift and the hold change nothing
     world.step(world.steps_for(float(g["hold_seconds"])))
     return state, held_objects(world, state, scene.objects, payload)
 
@@ -307,7 +336,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
     payload = trial.payload
     axis = _axis(payload)
     hand = _hand(payload, rng)
-    task_cls = plugins.class_for("tasks", payload["task"], payload.get("task_target"))
+    task_cls = _plugin_class("tasks", payload["task"], payload.get("task_target"))
     task = task_cls(task_cls.Config.model_validate(payload["task_config"]))
     policy = payload["policy"]
     out: dict[str, Any] = {
