@@ -24,7 +24,7 @@ import math
 import os
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -246,9 +246,7 @@ class BlindGraspConfig(Section):
         description="The fingers count as stopped when no finger encoder moved more than "
         "this over the last stop_window (rad).",
     )
-    stop_window: float = Field(
-        0.05, gt=0, description="Window of the fingers' stop test (s)."
-    )
+    stop_window: float = Field(0.05, gt=0, description="Window of the fingers' stop test (s).")
     hold_seconds: float = Field(
         0.2, gt=0, description="Still hold after the lift, before judging what is held (s)."
     )
@@ -329,6 +327,25 @@ class FitConfig(Section):
         0.01, gt=0, description="σ² floor as a fraction of a sensor's mean squared residual."
     )
     kde_grid: int = Field(256, ge=16, description="Bins per axis of Botev's bandwidth selector.")
+    likelihood: Literal["student-t", "gaussian"] = Field(
+        "student-t",
+        description="Shape of each sensor's P(z_j|x) around μ_j(x), σ_j²(x): gaussian (the "
+        "paper's, sensors independent) or student-t (one multivariate Student-t of the "
+        "standardised residuals of all sensors, fitted leave-one-out: heavy tails, sensors "
+        "that err together).",
+    )
+    power: Annotated[float, Field(gt=0, le=1)] | Literal["auto"] = Field(
+        "auto",
+        description="Power τ of the likelihood in the posterior P(z|x)^τ P(x): 1 is Bayes' "
+        "rule; auto chooses it by two-fold cross-validation of the log posterior of the true "
+        "states (a likelihood that leaves out hidden causes, such as where along its axis the "
+        "marker is held, is overconfident).",
+    )
+    adaptive_prior: bool = Field(
+        True,
+        description="Prior P(x) with sample-point adaptive kernels (Abramson's square-root law "
+        "on Botev's bandwidth); false: the paper's fixed kernels.",
+    )
     std_curve_points: int = Field(
         8, ge=1, description="Points of fit-task's predictive std vs number of trials curve."
     )

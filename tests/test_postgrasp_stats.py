@@ -289,3 +289,28 @@ def test_fits_are_deterministic_given_the_seed():
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_heavy_tailed_readings_get_a_student_t_that_covers_as_claimed():
+    """Readings whose noise has heavy tails (t with 3 degrees of freedom, σ(x) as in the
+    synthetic model): the Gaussian likelihood of the paper misplaces its regions, the
+    fitted Student-t finds the tails (ν small) and covers the true state as it claims."""
+    rng = np.random.default_rng(17)
+
+    def readings(X):
+        noise = rng.standard_t(3, size=(len(X), 3)) / np.sqrt(3.0)  # unit variance
+        return syn.sensor_mean(X) + syn.sensor_std(X) * noise
+
+    X = syn.sample_states(600, rng)
+    Z = readings(X)
+    Xt = syn.sample_states(400, rng)
+    Zt = readings(Xt)
+    t = SensingModel(grid=(61, 60), random_state=1).fit(X, Z)
+    assert t.likelihood == "student-t" and t.nu_ < 8, t.nu_
+    ev = evaluate(t, Xt, Zt)
+    # 400 test grasps: binomial sd 0.025 at 0.5 and 0.015 at 0.9
+    assert 0.42 <= ev["coverage50"] <= 0.58 and 0.85 <= ev["coverage90"] <= 0.95, ev
+    gauss = SensingModel(grid=(61, 60), likelihood="gaussian", random_state=1).fit(X, Z)
+    assert np.isinf(gauss.nu_) and np.array_equal(gauss.shape_, np.eye(3))
+    # the heavy-tailed model explains held-out readings better than the Gaussian
+    assert t.log_likelihood(Zt, Xt).mean() > gauss.log_likelihood(Zt, Xt).mean() + 0.05

@@ -129,6 +129,9 @@ def fit_sensing(
         max_train=cfg.gp_max_train,
         variance_floor=cfg.variance_floor,
         kde_grid=cfg.kde_grid,
+        likelihood=cfg.likelihood,
+        power=cfg.power,
+        adaptive_prior=cfg.adaptive_prior,
         random_state=inv.seed,
     ).fit(X[train], Z[train])
     fit_seconds = time.perf_counter() - started
@@ -167,6 +170,11 @@ def fit_sensing(
         "heldout": heldout,
         "fit_seconds": round(fit_seconds, 3),
         "bandwidth": model.prior_.bandwidth_.tolist(),
+        "likelihood": model.likelihood,
+        "power": round(float(model.power_), 4),
+        "adaptive_prior": bool(model.adaptive_prior),
+        "nu": round(float(model.nu_), 3) if np.isfinite(model.nu_) else None,
+        "shape": np.round(model.shape_, 4).tolist(),
         "sensors": int(Z.shape[1]),
     }
     inputs = [{"path": str(p), "command": r.command} for p, r in loaded]
@@ -178,6 +186,14 @@ def fit_sensing(
     table.add_column("value", justify="right")
     table.add_row("held grasps / trials", f"{len(X)} / {total}")
     table.add_row("prior bandwidth r, θ", "{:.4f} m, {:.3f} rad".format(*model.prior_.bandwidth_))
+    if info["nu"] is not None:
+        sd = np.sqrt(np.diag(model.shape_))
+        corr = model.shape_ / np.outer(sd, sd)
+        off = corr[np.triu_indices(len(sd), 1)]
+        table.add_row(
+            "residuals: Student-t ν, correlations",
+            f"{info['nu']:.1f}, " + " ".join(f"{c:+.2f}" for c in off),
+        )
     if heldout:
         table.add_row("held-out log P(z|x)", f"{heldout['loglik']:.3f}")
         table.add_row("held-out log P(x|z)", f"{heldout['log_posterior']:.3f}")
@@ -189,6 +205,7 @@ def fit_sensing(
             "median MAP error r, θ",
             f"{heldout['map_error_r'] * 1000:.1f} mm, {heldout['map_error_theta']:.3f} rad",
         )
+    table.add_row("likelihood power τ", f"{model.power_:.3f}")
     table.add_row("fit", f"{fit_seconds:.1f} s")
     table.add_row("model", str(out_path))
     inv.show(table)
@@ -202,6 +219,11 @@ def fit_sensing(
         "train": int(len(train)),
         "test": int(n_test),
         "bandwidth": [round(float(b), 6) for b in model.prior_.bandwidth_],
+        "likelihood": info["likelihood"],
+        "power": info["power"],
+        "adaptive_prior": info["adaptive_prior"],
+        "nu": info["nu"],
+        "shape": info["shape"],
         "heldout": heldout,
         "fit_seconds": round(fit_seconds, 3),
     }

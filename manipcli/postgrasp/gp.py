@@ -32,6 +32,19 @@ class GaussianProcess:
     noise: float
     y_mean: float
     y_std: float
+    #: indices (into the fitted arrays) of the training points, in X's order; not stored
+    train_index: np.ndarray | None = None
+
+    def loo_mean(self) -> np.ndarray:
+        """Leave-one-out posterior means at the training points (same hyperparameters):
+        y_i - α_i / [K⁻¹]_ii in standardised units (Rasmussen & Williams, Eq. 5.12).
+        Needs the Cholesky factor (a freshly fitted GP has it)."""
+        if self.chol.size == 0:
+            raise ValueError("this GP was stored without its Cholesky factor: no LOO means")
+        n = len(self.alpha)
+        K_inv = scipy.linalg.cho_solve((self.chol, True), np.eye(n))
+        t = self.chol @ (self.chol.T @ self.alpha)  # K α: the standardised targets
+        return (t - self.alpha / np.diag(K_inv)) * self.y_std + self.y_mean
 
     def _k(self, F: np.ndarray) -> np.ndarray:
         A = (np.asarray(F, dtype=float) - self.feat_mean) / self.feat_scale / self.length_scale
@@ -171,4 +184,5 @@ def fit_gp(
         noise=noise,
         y_mean=y_mean,
         y_std=y_std,
+        train_index=train,
     )

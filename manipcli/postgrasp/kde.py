@@ -244,10 +244,15 @@ class BotevKDE(BaseEstimator):
         Bins per axis of the bandwidth selector (rounded up to a power of 2).
     bandwidth : (2,) float or None
         Fixed bandwidth; None chooses it by Botev's method at fit.
+    adaptive : bool
+        Sample-point adaptive kernels (Abramson 1982): kernel i has the bandwidth times
+        λ_i = (f̃(x_i) / g)^(-1/2), f̃ the fixed-bandwidth estimate (the pilot) and g the
+        geometric mean of f̃ over the sample. False: the paper's fixed kernels.
 
     Attributes
     ----------
-    bandwidth_ : (2,) float, kernel standard deviations (m, rad)
+    bandwidth_ : (2,) float, kernel standard deviations (m, rad); the global one when adaptive
+    lambda_ : (n,) float, each kernel's bandwidth factor (ones when not adaptive)
     t_star_ : float, Botev's fixed point (scaled units; nan if the bandwidth was given)
     X_fit_ : (n, 2) float, the sample
     """
@@ -257,10 +262,12 @@ class BotevKDE(BaseEstimator):
         topology: str = "mobius",
         grid_size: int = 256,
         bandwidth: tuple[float, float] | None = None,
+        adaptive: bool = False,
     ):
         self.topology = topology
         self.grid_size = grid_size
         self.bandwidth = bandwidth
+        self.adaptive = adaptive
 
     def fit(self, X: np.ndarray, y: None = None) -> BotevKDE:
         X = np.asarray(X, dtype=float)
@@ -281,26 +288,50 @@ class BotevKDE(BaseEstimator):
             self.bandwidth_ = np.asarray(self.bandwidth, dtype=float).reshape(2)
             self.t_star_ = float("nan")
         self.X_fit_ = X.copy()
+        self.lambda_ = np.ones(len(X))
+        if self.adaptive:
+            pilot = np.maximum(self.density(X), 1e-300)
+            g = math.exp(float(np.mean(np.log(pilot))))
+            self.lambda_ = np.sqrt(g / pilot)
+        return self
+
+    def set_lambda(self, lam: np.ndarray) -> BotevKDE:
+        """Use stored bandwidth factors (a loaded model) instead of recomputing them."""
+        lam = np.asarray(lam, dtype=float).reshape(-1)
+        if lam.shape != (len(self.X_fit_),) or np.any(lam <= 0):
+            raise ValueError("bandwidth factors must be (n,) positive")
+        self.lambda_ = lam
         return self
 
     def _centres(self) -> np.ndarray:
         """Kernel centres: the sample and, on a periodic θ, its images within reach."""
         if not hasattr(self, "X_fit_"):
             raise RuntimeError("BotevKDE is not fitted yet; call fit(X) first")
+        return self._centres_and_widths()[0]
+
+    def _centres_and_widths(self) -> tuple[np.ndarray, np.ndarray]:
+        """Kernel centres (m, 2) and their bandwidth factors λ (m,)."""
+        if not hasattr(self, "X_fit_"):
+            raise RuntimeError("BotevKDE is not fitted yet; call fit(X) first")
+        lam = getattr(self, "lambda_", None)
+        if lam is None:
+            lam = np.ones(len(self.X_fit_))
         if self.topology == "plane":
-            return self.X_fit_
-        shifts = 1 + int(math.ceil(5 * self.bandwidth_[1] / THETA_PERIOD))
-        return images(self.X_fit_, shifts, self.topology)  # type: ignore[arg-type]
+            return self.X_fit_, lam
+        shifts = 1 + int(math.ceil(5 * self.bandwidth_[1] * float(lam.max()) / THETA_PERIOD))
+        c = images(self.X_fit_, shifts, self.topology)  # type: ignore[arg-type]
+        return c, np.tile(lam, len(c) // len(lam))
 
     def density(self, X: np.ndarray) -> np.ndarray:
         """P(x) at states X (n, 2) → (n,) float, normalised over one period of θ."""
         X = np.asarray(X, dtype=float).reshape(-1, 2)
-        c = self._centres()
+        c, lam = self._centres_and_widths()
         h = self.bandwidth_
+        w = 1.0 / lam**2  # each kernel's normalisation relative to the global one
         out = np.empty(len(X))
         for i in range(0, len(X), 512):  # bounded memory: 512 × (3n) at a time
-            d = (X[i : i + 512, None, :] - c[None, :, :]) / h
-            out[i : i + 512] = np.exp(-0.5 * (d**2).sum(-1)).sum(1)
+            d = (X[i : i + 512, None, :] - c[None, :, :]) / (h * lam[:, None])
+            out[i : i + 512] = np.exp(-0.5 * (d**2).sum(-1)) @ w
         return out / (len(self.X_fit_) * 2 * math.pi * h[0] * h[1])
 
     def score_samples(self, X: np.ndarray) -> np.ndarray:
@@ -309,8 +340,8 @@ class BotevKDE(BaseEstimator):
 
     def grid_density(self, r: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """P(x) on the grid r (nr,) × θ (nθ,) → (nr, nθ) float, by one matrix product."""
-        c = self._centres()
+        c, lam = self._centres_and_widths()
         h = self.bandwidth_
-        kr = np.exp(-0.5 * ((np.asarray(r)[:, None] - c[None, :, 0]) / h[0]) ** 2)
-        kt = np.exp(-0.5 * ((np.asarray(theta)[:, None] - c[None, :, 1]) / h[1]) ** 2)
-        return (kr @ kt.T) / (len(self.X_fit_) * 2 * math.pi * h[0] * h[1])
+        kr = np.exp(-0.5 * ((np.asarray(r)[:, None] - c[None, :, 0]) / (h[0] * lam)) ** 2)
+        kt = np.exp(-0.5 * ((np.asarray(theta)[:, None] - c[None, :, 1]) / (h[1] * lam)) ** 2)
+        return ((kr / lam**2) @ kt.T) / (len(self.X_fit_) * 2 * math.pi * h[0] * h[1])

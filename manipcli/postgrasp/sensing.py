@@ -28,6 +28,51 @@ from manipcli.postgrasp.kde import BotevKDE
 from manipcli.postgrasp.state import THETA_LO, THETA_PERIOD, canonical, features
 
 LOG_2PI = math.log(2 * math.pi)
+NU_BOUNDS = (0.5, 1000.0)
+#: fewest grasps for which fit chooses the likelihood's power (two folds of 20)
+MIN_POWER_FIT = 40
+
+
+def _t_log_const(nu: float, dim: int) -> float:
+    """log Γ((ν+S)/2) - log Γ(ν/2) - (S/2) log(νπ): the S-variate Student-t's constant."""
+    from scipy.special import gammaln
+
+    return float(gammaln((nu + dim) / 2) - gammaln(nu / 2) - 0.5 * dim * math.log(nu * math.pi))
+
+
+def fit_multivariate_t(U: np.ndarray, iterations: int = 200) -> tuple[float, np.ndarray]:
+    """(ν, Σ) of a zero-mean S-variate Student-t fitted to the rows of U (n, S) by maximum
+    likelihood (ECME: Σ by the EM update, ν by a 1-D search; Liu & Rubin 1995)."""
+    from scipy.optimize import minimize_scalar
+
+    U = np.asarray(U, dtype=float)
+    n, dim = U.shape
+    sigma = np.cov(U.T, bias=True).reshape(dim, dim) + 1e-9 * np.eye(dim)
+    nu = 5.0
+
+    def loglik(nu_: float, q: np.ndarray, logdet: float) -> float:
+        return float(
+            n * (_t_log_const(nu_, dim) - 0.5 * logdet)
+            - 0.5 * (nu_ + dim) * np.log1p(q / nu_).sum()
+        )
+
+    def loglik_neg(nu_: float, q: np.ndarray, logdet: float) -> float:
+        return -loglik(nu_, q, logdet)
+
+    last = -np.inf
+    for _ in range(iterations):
+        q = np.einsum("ni,ij,nj->n", U, np.linalg.inv(sigma), U)
+        w = (nu + dim) / (nu + q)
+        sigma = (U * w[:, None]).T @ U / n + 1e-12 * np.eye(dim)
+        q = np.einsum("ni,ij,nj->n", U, np.linalg.inv(sigma), U)
+        logdet = float(np.linalg.slogdet(sigma)[1])
+        res = minimize_scalar(loglik_neg, args=(q, logdet), bounds=NU_BOUNDS, method="bounded")
+        nu = float(res.x)
+        ll = -float(res.fun)
+        if ll - last < 1e-8 * n:
+            break
+        last = ll
+    return nu, sigma
 
 
 class SensingModel(BaseEstimator):
@@ -42,6 +87,22 @@ class SensingModel(BaseEstimator):
     variance_floor : σ_j² is at least this fraction of sensor j's mean squared residual
         (a GP on squared residuals can dip to zero or below between data points)
     kde_grid : bins per axis of Botev's bandwidth selector
+    adaptive_prior : the prior's kernels widen where the sample is sparse (Abramson's
+        square-root law on Botev's bandwidth, ``BotevKDE(adaptive=True)``); False: the
+        paper's fixed kernels
+    likelihood : "student-t" | "gaussian". The paper's P(z|x) is Π_j N(z_j; μ_j(x), σ_j²(x));
+        "student-t" keeps the GPs' μ(x) and σ²(x) and gives the standardised residuals
+        u_j = (z_j - μ_j(x)) / σ_j(x) of all sensors together a zero-mean multivariate
+        Student-t (ν_, shape_), fitted by maximum likelihood to the leave-one-out
+        standardised residuals of the σ² half: heavy tails, and sensors that err together
+        (a hidden cause such as where along its axis the object is held moves every
+        encoder) are not counted as independent evidence (docs/post-grasp-statistics.md)
+    power : "auto" | float in (0, 1]. The posterior is P(z|x)^τ P(x) normalised; τ = 1 is
+        Bayes' rule (Eq. 2). "auto" chooses τ by maximising the log posterior density of
+        the true states of the σ² half (their own kernels left out of the prior), a power
+        likelihood for a P(z|x) that leaves out what else moves the sensors (the object's
+        axial position, its height in the hand): with it the posterior's regions cover
+        as often as they claim
     random_state : seed of the subsamples
 
     Attributes
@@ -51,6 +112,11 @@ class SensingModel(BaseEstimator):
     r_grid_ : (nr,) float, theta_grid_ : (nθ,) float
     mu_grid_, var_grid_ : (nr, nθ, S) float, log_prior_grid_ : (nr, nθ) float
     var_floor_ : (S,) float
+    nu_ : float, degrees of freedom of the standardised residuals' joint Student-t
+        (inf: the Gaussian)
+    shape_ : (S, S) float, their scale matrix (identity for the paper's independent
+        Gaussians)
+    power_ : float, the likelihood's power τ in the posterior
     n_sensors_ : int
     """
 
@@ -62,6 +128,9 @@ class SensingModel(BaseEstimator):
         max_train: int = 1500,
         variance_floor: float = 0.01,
         kde_grid: int = 256,
+        adaptive_prior: bool = True,
+        likelihood: str = "student-t",
+        power: float | str = "auto",
         random_state: int = 0,
     ):
         self.topology = topology
@@ -70,6 +139,9 @@ class SensingModel(BaseEstimator):
         self.max_train = max_train
         self.variance_floor = variance_floor
         self.kde_grid = kde_grid
+        self.adaptive_prior = adaptive_prior
+        self.likelihood = likelihood
+        self.power = power
         self.random_state = random_state
 
     # -- fitting ---------------------------------------------------------------------
@@ -94,7 +166,9 @@ class SensingModel(BaseEstimator):
         half = n // 2
         F = features(X, self.topology)  # type: ignore[arg-type]
         self.n_sensors_ = Z.shape[1]
-        self.prior_ = BotevKDE(topology=self.topology, grid_size=self.kde_grid).fit(X)
+        self.prior_ = BotevKDE(
+            topology=self.topology, grid_size=self.kde_grid, adaptive=self.adaptive_prior
+        ).fit(X)
         kw = {"n_optimise": self.n_optimise, "max_train": self.max_train}
         self.mean_gps_ = [fit_gp(F[:half], Z[:half, j], rng, **kw) for j in range(Z.shape[1])]
         resid2 = (Z[half:] - self._mu(F[half:])) ** 2
@@ -105,13 +179,80 @@ class SensingModel(BaseEstimator):
             fit_gp(F[half:], resid2[:, j], rng, length_bounds=(0.5, 1e2), **kw)
             for j in range(Z.shape[1])
         ]
+        self._fit_shape(F[half:], Z[half:] - self._mu(F[half:]))
 
         nr, nt = (int(v) for v in self.grid)
-        reach = float(np.max(np.abs(X[:, 0]))) + 3 * float(self.prior_.bandwidth_[0])
+        reach = float(
+            np.max(np.abs(X[:, 0]) + 3 * float(self.prior_.bandwidth_[0]) * self.prior_.lambda_)
+        )
         self.r_grid_ = np.linspace(-reach, reach, nr)
         self.theta_grid_ = THETA_LO + np.arange(nt) * (THETA_PERIOD / nt)
+        self.power_ = 1.0
         self._tabulate()
+        if self.power == "auto":
+            self.power_ = self._choose_power(X, Z)
+        else:
+            self.power_ = float(self.power)
+            if not 0 < self.power_ <= 1:
+                raise ValueError(f"power must be 'auto' or in (0, 1], not {self.power!r}")
+        self._prepare()
         return self
+
+    def _choose_power(self, X: np.ndarray, Z: np.ndarray) -> float:
+        """τ maximising the held-out log posterior density of the true states, Σ_i log
+        P_τ(x_i | z_i), over a seeded two-fold split: each fold's model (τ = 1) is fitted
+        on the other fold, so μ, σ², the residuals' shape and the prior all meet states
+        they were not fitted on. Fewer than ``MIN_POWER_FIT`` grasps: τ = 1."""
+        from scipy.optimize import minimize_scalar
+
+        n = len(X)
+        if n < MIN_POWER_FIT:
+            return 1.0
+        order = np.random.default_rng(self.random_state).permutation(n)
+        folds = [np.sort(order[: n // 2]), np.sort(order[n // 2 :])]
+        params = self.get_params() | {"power": 1.0}
+        terms = []
+        for k in (0, 1):
+            test, train = folds[k], folds[1 - k]
+            m = SensingModel(**params).fit(X[train], Z[train])
+            Xt, Zt = X[test], Z[test]
+            ll_true = m.log_likelihood(Zt, Xt)
+            prior_true = m.prior_.score_samples(canonical(Xt, self.topology))  # type: ignore[arg-type]
+            base = m._log_const - 0.5 * np.log(m.var_grid_).sum(-1)
+            grid_ll = np.stack([base - m._penalty((z - m.mu_grid_) * m._inv_sd) for z in Zt])
+            terms.append((ll_true, prior_true, grid_ll, m.log_prior_grid_, math.log(m.cell_area)))
+
+        def neg(tau: float) -> float:
+            total = 0.0
+            for ll_true, prior_true, grid_ll, log_prior, log_area in terms:
+                lp = tau * grid_ll + log_prior[None]
+                mx = lp.max(axis=(1, 2))
+                log_norm = mx + np.log(np.exp(lp - mx[:, None, None]).sum(axis=(1, 2)))
+                total += float(np.sum(tau * ll_true + prior_true - log_norm - log_area))
+            return -total
+
+        res = minimize_scalar(neg, bounds=(0.02, 1.0), method="bounded", options={"xatol": 1e-3})
+        return float(res.x)
+
+    def _fit_shape(self, F: np.ndarray, resid: np.ndarray) -> None:
+        """ν_, shape_: the joint Student-t of the standardised residuals, by maximum
+        likelihood on the σ² half, each residual divided by the σ of the σ² GP fitted
+        without it (leave-one-out; the in-sample σ² would understate the tails)."""
+        S = self.n_sensors_
+        self.nu_ = math.inf
+        self.shape_ = np.eye(S)
+        if self.likelihood == "gaussian":
+            return
+        if self.likelihood != "student-t":
+            raise ValueError(
+                f"likelihood must be 'student-t' or 'gaussian', not {self.likelihood!r}"
+            )
+        U = np.empty_like(resid)
+        for j, gp in enumerate(self.var_gps_):
+            var = np.maximum(gp.predict(F), self.var_floor_[j])
+            var[gp.train_index] = np.maximum(gp.loo_mean(), self.var_floor_[j])
+            U[:, j] = resid[:, j] / np.sqrt(var)
+        self.nu_, self.shape_ = fit_multivariate_t(U)
 
     def _tabulate(self) -> None:
         rr, tt = np.meshgrid(self.r_grid_, self.theta_grid_, indexing="ij")
@@ -125,9 +266,34 @@ class SensingModel(BaseEstimator):
         self._prepare()
 
     def _prepare(self) -> None:
-        """Derived grids used per grasp: 1/σ² and the z-independent part of log P(x|z)."""
-        self._inv_var = 1.0 / self.var_grid_
-        self._log_base = self.log_prior_grid_ - 0.5 * (np.log(self.var_grid_) + LOG_2PI).sum(-1)
+        """Derived grids used per grasp: 1/σ, the whitening of the residuals and the
+        z-independent part of log P(x|z)."""
+        S = self.n_sensors_
+        self._gauss = not math.isfinite(self.nu_)
+        self._whiten = np.linalg.cholesky(np.linalg.inv(self.shape_))  # Σ⁻¹ = A Aᵀ
+        self._identity = bool(np.allclose(self.shape_, np.eye(S), rtol=0, atol=0))
+        logdet = float(np.linalg.slogdet(self.shape_)[1])
+        if self._gauss:
+            self._log_const = -0.5 * S * LOG_2PI - 0.5 * logdet
+        else:
+            self._log_const = _t_log_const(self.nu_, S) - 0.5 * logdet
+        self._inv_sd = 1.0 / np.sqrt(self.var_grid_)
+        tau = getattr(self, "power_", 1.0)
+        self._log_base = self.log_prior_grid_ + tau * (
+            self._log_const - 0.5 * np.log(self.var_grid_).sum(-1)
+        )
+
+    def _posterior_penalty(self, d: np.ndarray) -> np.ndarray:
+        """τ × ``_penalty``: the z-dependent part of -log P(z|x)^τ."""
+        return self.power_ * self._penalty(d)
+
+    def _penalty(self, d: np.ndarray) -> np.ndarray:
+        """-log of the z-dependent factor of P(z|x) from the standardised residuals
+        d = (z - μ) / σ (..., S) → (...)."""
+        q = (d * d).sum(-1) if self._identity else ((d @ self._whiten) ** 2).sum(-1)
+        if self._gauss:
+            return 0.5 * q
+        return 0.5 * (self.nu_ + self.n_sensors_) * np.log1p(q / self.nu_)
 
     def _mu(self, F: np.ndarray) -> np.ndarray:
         return np.stack([gp.predict(F) for gp in self.mean_gps_], axis=1)
@@ -157,7 +323,8 @@ class SensingModel(BaseEstimator):
     def log_likelihood(self, Z: np.ndarray, X: np.ndarray) -> np.ndarray:
         """log P(z|x) for pairs Z (n, S), X (n, 2) → (n,)."""
         mu, var = self.likelihood_params(X)
-        return -0.5 * (((Z - mu) ** 2) / var + np.log(var) + LOG_2PI).sum(-1)
+        d = (np.asarray(Z, dtype=float) - mu) / np.sqrt(var)
+        return self._log_const - 0.5 * np.log(var).sum(-1) - self._penalty(d)
 
     def log_posterior_grid(self, Z: np.ndarray) -> np.ndarray:
         """log of the cell masses of P(x|z) (normalised) for readings Z (S,) or (m, S).
@@ -169,15 +336,14 @@ class SensingModel(BaseEstimator):
         one = Z.ndim == 1
         if one:  # the per-grasp path of ActionPredictor: no 4-D temporaries
             d = Z - self.mu_grid_
-            d *= d
-            d *= self._inv_var
-            lp = self._log_base - 0.5 * d.sum(-1)
+            d *= self._inv_sd
+            lp = self._log_base - self._posterior_penalty(d)
             lp -= lp.max()
             lp -= math.log(np.exp(lp).sum())
             return lp
         Zb = Z.reshape(-1, self.n_sensors_)
         d = Zb[:, None, None, :] - self.mu_grid_[None]
-        lp = self._log_base[None] - 0.5 * (d**2 * self._inv_var[None]).sum(-1)
+        lp = self._log_base[None] - self._posterior_penalty(d * self._inv_sd[None])
         lp -= lp.max(axis=(1, 2), keepdims=True)
         lp -= np.log(np.exp(lp).sum(axis=(1, 2), keepdims=True))
         return lp
@@ -194,13 +360,13 @@ class SensingModel(BaseEstimator):
         self._check()
         Z = np.asarray(Z, dtype=float).reshape(-1, self.n_sensors_)
         out = np.empty(len(Z))
-        point = self.log_likelihood(Z, X) + self.prior_.score_samples(
+        point = self.power_ * self.log_likelihood(Z, X) + self.prior_.score_samples(
             canonical(X, self.topology)  # type: ignore[arg-type]
         )
         for i0 in range(0, len(Z), 64):
             Zi = Z[i0 : i0 + 64]
             d = Zi[:, None, None, :] - self.mu_grid_[None]
-            lp = self._log_base[None] - 0.5 * (d**2 * self._inv_var[None]).sum(-1)
+            lp = self._log_base[None] - self._posterior_penalty(d * self._inv_sd[None])
             m = lp.max(axis=(1, 2))
             log_norm = m + np.log(np.exp(lp - m[:, None, None]).sum(axis=(1, 2)))
             out[i0 : i0 + 64] = point[i0 : i0 + 64] - log_norm - math.log(self.cell_area)
@@ -243,12 +409,16 @@ class SensingModel(BaseEstimator):
         out = {
             "prior_X": self.prior_.X_fit_,
             "prior_bandwidth": self.prior_.bandwidth_,
+            "prior_lambda": self.prior_.lambda_,
             "r_grid": self.r_grid_,
             "theta_grid": self.theta_grid_,
             "mu_grid": self.mu_grid_,
             "var_grid": self.var_grid_,
             "log_prior_grid": self.log_prior_grid_,
             "var_floor": self.var_floor_,
+            "nu": np.array([self.nu_]),
+            "shape": self.shape_,
+            "power": np.array([self.power_]),
         }
         for j, gp in enumerate(self.mean_gps_):
             out.update(gp.to_arrays(f"mean{j}_"))
@@ -264,11 +434,23 @@ class SensingModel(BaseEstimator):
         model.prior_ = BotevKDE(
             topology=model.topology, bandwidth=tuple(np.asarray(arrays["prior_bandwidth"]))
         ).fit(np.asarray(arrays["prior_X"], dtype=float))
+        if "prior_lambda" in arrays:  # else a model from before adaptive priors: fixed kernels
+            model.prior_.set_lambda(arrays["prior_lambda"])
         model.mean_gps_ = [
             GaussianProcess.from_arrays(f"mean{j}_", arrays) for j in range(n_sensors)
         ]
         model.var_gps_ = [GaussianProcess.from_arrays(f"var{j}_", arrays) for j in range(n_sensors)]
         model.var_floor_ = np.asarray(arrays["var_floor"], dtype=float)
+        if "nu" in arrays:
+            model.nu_ = float(np.asarray(arrays["nu"], dtype=float).reshape(1)[0])
+            model.shape_ = np.asarray(arrays["shape"], dtype=float).reshape(n_sensors, n_sensors)
+        else:  # a model fitted before the Student-t option: the paper's Gaussians
+            model.nu_, model.shape_ = math.inf, np.eye(n_sensors)
+        model.power_ = float(np.asarray(arrays.get("power", [1.0]), dtype=float).reshape(1)[0])
+        if not 0 < model.power_ <= 1:
+            raise ValueError("array 'power' must be in (0, 1]")
+        if not model.nu_ > 0 or not np.all(np.linalg.eigvalsh(model.shape_) > 0):
+            raise ValueError("array 'nu' must be positive and 'shape' positive definite")
         model.r_grid_ = np.asarray(arrays["r_grid"], dtype=float)
         model.theta_grid_ = np.asarray(arrays["theta_grid"], dtype=float)
         shape = (len(model.r_grid_), len(model.theta_grid_))
