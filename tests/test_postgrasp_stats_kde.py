@@ -112,3 +112,35 @@ def test_fixed_bandwidth_and_unfitted():
     kde = BotevKDE(topology="plane", bandwidth=(0.01, 0.1)).fit(np.zeros((2, 2)))
     # two points at the origin: the density there is that of one Gaussian kernel
     assert kde.density(np.zeros((1, 2)))[0] == pytest.approx(1 / (2 * math.pi * 0.01 * 0.1))
+
+
+def test_adaptive_kernels_widen_where_the_sample_is_sparse():
+    """A tight cluster and a sparse spread (as the simple hand's states: markers along F3
+    and the rest): Abramson's kernels keep Botev's bandwidth in the cluster and widen in
+    the spread, the density stays normalised, and held-out states of the spread are far
+    more probable than under the fixed kernels that fit the cluster."""
+    rng = np.random.default_rng(8)
+
+    def sample(n):
+        tight = rng.normal(size=(n // 2, 2)) * [0.0005, 0.01] + [0.0, 0.0]
+        wide = rng.normal(size=(n - n // 2, 2)) * [0.01, 0.4] + [0.01, 0.2]
+        return canonical(np.concatenate([tight, wide]), "mobius")
+
+    X, Xt = sample(400), sample(400)
+    fixed = BotevKDE(topology="mobius").fit(X)
+    adaptive = BotevKDE(topology="mobius", adaptive=True).fit(X)
+    np.testing.assert_allclose(adaptive.bandwidth_, fixed.bandwidth_)
+    lam_tight, lam_wide = adaptive.lambda_[:200], adaptive.lambda_[200:]
+    assert np.median(lam_wide) > 3 * np.median(lam_tight)
+    assert np.exp(np.mean(np.log(adaptive.lambda_))) == pytest.approx(1.0)
+    r = np.linspace(-0.06, 0.06, 241)
+    t = np.linspace(-math.pi / 2, math.pi / 2, 360, endpoint=False)
+    mass = adaptive.grid_density(r, t).sum() * (r[1] - r[0]) * (t[1] - t[0])
+    assert abs(mass - 1) < 0.01
+    wide_t = Xt[200:]
+    gain = adaptive.score_samples(wide_t).mean() - fixed.score_samples(wide_t).mean()
+    assert gain > 0.5
+    # and a stored λ reproduces the density (how a saved model is loaded)
+    again = BotevKDE(topology="mobius", bandwidth=tuple(adaptive.bandwidth_)).fit(X)
+    again.set_lambda(adaptive.lambda_)
+    np.testing.assert_allclose(again.density(Xt[:20]), adaptive.density(Xt[:20]), rtol=1e-12)

@@ -98,11 +98,10 @@ class SensingModel(BaseEstimator):
         (a hidden cause such as where along its axis the object is held moves every
         encoder) are not counted as independent evidence (docs/post-grasp-statistics.md)
     power : "auto" | float in (0, 1]. The posterior is P(z|x)^τ P(x) normalised; τ = 1 is
-        Bayes' rule (Eq. 2). "auto" chooses τ by maximising the log posterior density of
-        the true states of the σ² half (their own kernels left out of the prior), a power
-        likelihood for a P(z|x) that leaves out what else moves the sensors (the object's
-        axial position, its height in the hand): with it the posterior's regions cover
-        as often as they claim
+        Bayes' rule (Eq. 2). "auto" chooses τ by two-fold cross-validation of the log
+        posterior density of the true states (``_choose_power``): a power likelihood for
+        a P(z|x) that leaves out what else moves the sensors (the object's axial position,
+        its height in the hand), which makes the posterior overconfident
     random_state : seed of the subsamples
 
     Attributes
