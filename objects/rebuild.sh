@@ -23,7 +23,7 @@ for name in "${names[@]}"; do
   case " $TACTILE " in
     *" $name "*)
       case "$name" in
-        can|bottle|drill|cooler) ;;  # enveloping goal grasps chosen by hand, below
+        can|bottle|drill|cooler) ;;  # goal grasps chosen by hand, below
         *) manip record-grasp "$name" --hand barrett --sample 16 --verify --seed 1 \
              --runs-dir "$runs" -q ;;
       esac ;;
@@ -36,17 +36,25 @@ for name in "${names[@]}"; do
   # (docs/tactile.md, "Goal regions"); side grasps start 17 cm back so that the open
   # fingers (12.5 cm) clear the object as the hand comes down to the pregrasp
   case "$name" in
-    can) manip record-grasp can --hand barrett --grasp "0.04 0 0.055 0 -1.5708 0" \
-           --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
-    bottle) manip record-grasp bottle --hand barrett --grasp "0.038 0 0.07 0 -1.5708 0" \
-           --pregrasp-offset 0.17 --verify --runs-dir "$runs" -q ;;
+    # the can from above, spread 60°: the three fingers stand around it, so it tolerates
+    # about 1.4 cm in every direction (a side grasp: 0.7 cm across its fingers); the can
+    # sits 6 mm towards F1/F2, whose inner faces are farther from the palm centre
+    can) manip record-grasp can --hand barrett --grasp "0 -0.0061 0.126 3.14159 0 3.14159" \
+           --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
+    # the bottle the same way, the palm just above its cap, the fingers around its body
+    bottle) manip record-grasp bottle --hand barrett --grasp "0 -0.0061 0.227 3.14159 0 3.14159" \
+           --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
     drill) manip record-grasp drill --hand barrett --grasp "0.02 0 0.235 3.14159 0 0" \
            --pregrasp-offset 0.15 --verify --runs-dir "$runs" -q ;;
     mug) manip record-grasp mug --hand barrett --grasp "0 0 0.14 3.14159 0 0" \
            --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q ;;
     cooler) manip record-grasp cooler --hand barrett --grasp "0 0.02 0.29 1.5708 0 0" \
            --pregrasp-offset 0.25 --verify --runs-dir "$runs" -q ;;
-    pitcher) manip record-grasp pitcher --hand barrett --grasp "-0.2 0 0.135 0 1.5708 0" \
+    # the pitcher pinched on its side wall from above (F3 inside, F1/F2 outside), fingers
+    # pre-flexed 0.1 rad: reachable (its handle from behind needs x = -0.3, outside the
+    # workspace), and the 7 mm wall leaves the fingers 3.8 cm either side
+    pitcher) manip record-grasp pitcher --hand barrett --grasp "0.02 0.0565 0.276 3.14159 0 3.14159" \
+           --preshape "f1_prox=0.1,f1_dist=0.0333,f2_prox=0.1,f2_dist=0.0333,f3_prox=0.1,f3_dist=0.0333" \
            --verify --runs-dir "$runs" -q ;;
     # objects/README.md: chaotic (holds at 17 of 25 poses within ±4 mm), so its region is set
     # from the single-axis trials of --goal-region auto, which finds no symmetric box
