@@ -145,6 +145,11 @@ def test_bad_input(manip, tmp_path, peg):
     assert not (tmp_path / "grasps").exists()
 
 
+#: more grasps than the run can verify before it is interrupted, however fast the machine
+#: (with 60, a quick machine finished them all between two polls of the run file)
+SAMPLES = 400
+
+
 def test_interrupted_run_keeps_finished_trials(tmp_path, manip, peg):
     proc = subprocess.Popen(
         [
@@ -156,7 +161,7 @@ def test_interrupted_run_keeps_finished_trials(tmp_path, manip, peg):
             "--hand",
             "parallel-jaw",
             "--sample",
-            "60",
+            str(SAMPLES),
             "--verify",
             "--workers",
             "1",
@@ -179,7 +184,7 @@ def test_interrupted_run_keeps_finished_trials(tmp_path, manip, peg):
     proc.communicate(timeout=60)
     assert proc.returncode == 130
     run = read_run(path)
-    assert run.exit_status == 130 and 2 <= len(run.trials) < 60
+    assert run.exit_status == 130 and 2 <= len(run.trials) < SAMPLES
     assert not (tmp_path / "grasps").exists()  # the database is written only on success
 
 
