@@ -593,6 +593,15 @@ def _model_at(path: list[str]) -> tuple[type[BaseModel] | None, str]:
 
 def _describe_error(err: dict, sources: dict[str, str]) -> BadInput:
     loc = [str(p) for p in err["loc"]]
+    # a union's error names the member it tried after the field ("fit.power.constrained-
+    # float"): the key is the field
+    while len(loc) > 1 and err["type"] != "extra_forbidden":
+        parent, _ = _model_at(loc[:-1])
+        field = parent.model_fields.get(loc[-2]) if parent is not None else None
+        ann = None if field is None else field.annotation
+        if field is None or (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            break  # loc[-2] is a section (or not ours): loc[-1] is a key
+        loc.pop()
     dotted = ".".join(loc)
     origin = sources.get(dotted) or next(
         (s for p, s in sources.items() if p.startswith(dotted + ".")), "defaults"

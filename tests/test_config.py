@@ -61,6 +61,13 @@ def test_bad_values_are_rejected_with_their_source(tmp_path):
         resolve(sets=["a..b=1"], env={}, cwd=tmp_path)
 
 
+def test_a_bad_value_of_a_union_field_names_the_field_and_its_source(tmp_path):
+    # pydantic appends the union member it tried ("fit.power.constrained-float")
+    with pytest.raises(BadInput) as err:
+        resolve(sets=["fit.power=-2"], env={}, cwd=tmp_path)
+    assert "'fit.power'" in str(err.value) and "(from --set)" in str(err.value)
+
+
 def test_broken_toml_is_bad_input(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("seed = = 1\n")
