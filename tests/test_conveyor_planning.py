@@ -246,3 +246,67 @@ def test_grasp_selection_settles_for_what_it_has_at_the_deadline():
     assert len(full) > 1 and "stopped" not in counts
     late, counts = arm.grasp_set(arrival, grasps, 0, layout.belt_height, deadline=0.0)
     assert len(late) == 1 and counts["stopped"] == 1
+
+
+def test_a_static_pick_keeps_its_pregrasp_motion_clear_of_the_object():
+    """A candlestick standing in front of the arm (a static pick of the report that the
+    hand knocked over): the straight joint motion to the chosen pregrasp sweeps the
+    fingers through it; told the object rests there, traj_p comes round it instead."""
+    from manipcli.conveyor.pipeline import RESTING_CLEARANCE, RestingObject
+
+    layout, site, arm = _far_arm()
+    arm.time_limit = 0.2
+    model = load_model(REPO / "objects" / "candlestick")
+    grasps = load_database(REPO / "grasps" / "candlestick.toml").for_hand("parallel-jaw")
+    arrival = predict_arrival(
+        0.2534,
+        0.02,
+        3.1373,
+        0.0,
+        0.0,
+        0.0,
+        site.workspace_centre,
+        min_speed=0.1,
+        direction=layout.direction,
+    )
+    assert arrival.t_pred is None  # at rest: picked at once
+    resting = RestingObject(model.sdf(), arrival.T_world_obj(layout.belt_height), arm.collision)
+
+    def closest(plan) -> float:
+        _, Q, _ = plan.traj_p.sample_uniform(0.005)
+        return float(resting.clearance(Q).min())
+
+    args = (arrival, grasps, model.symmetry_order, layout.belt_height)
+    blind, _ = arm.plan_pick(*args, np.random.default_rng(0))
+    assert blind is not None and closest(blind) < 0.0  # the sweep the report saw
+    plan, info = arm.plan_pick(*args, np.random.default_rng(0), resting=resting)
+    assert plan is not None and info["detour"]
+    assert closest(plan) >= RESTING_CLEARANCE - 1e-6
+    # still a motion to a feasible pregrasp, valid in the cell, charged to planning
+    assert np.allclose(plan.path[0], panda.WAIT)
+    assert np.allclose(plan.path[-1], plan.tuple.q_pregrasp)
+    assert path_valid(plan.path, arm.collision, DEFAULT_RESOLUTION)
+    assert info["planning_ms"] >= info["detour_ms"] > 0
+
+
+def test_a_steep_release_backs_out_along_the_hand_axis():
+    """A rim grasp released in the bin, the hand tilted 30° from the vertical (the small
+    basket's ``sampled-8``): straight up is out of the arm's reach for a straight hand
+    line, so the open hand backs out along its own axis, off the rim, then up."""
+    layout, site, arm = _far_arm()
+    a = np.array([0.5, 0.0, -np.sqrt(0.75)])  # the approach: the hand's z axis
+    T = np.eye(4)
+    T[:3, 1] = [0.0, 1.0, 0.0]
+    T[:3, 0] = np.cross(T[:3, 1], a)
+    T[:3, 2] = a
+    T[:3, 3] = [0.62, 0.74, 0.394]  # low in the bin, fingers around the rim
+    q = panda.ik(T, arm.q_wait, site.T_world_base, max_iterations=200)
+    assert q is not None
+    traj = arm.retreat(q, 0.10, up=0.25)
+    assert traj is not None
+    hand = np.array([arm.kinematics.fk(w)[:3, 3] for w in traj.waypoints])
+    # first along −a by 10 cm (within the straight line's tolerance), then only upwards
+    k = int(np.argmin(np.linalg.norm(hand - (T[:3, 3] - 0.10 * a), axis=1)))
+    assert np.linalg.norm(hand[k] - (T[:3, 3] - 0.10 * a)) < 0.004
+    assert np.allclose(hand[k:, :2], hand[k, :2], atol=0.004)
+    assert hand[-1, 2] - hand[k, 2] > 0.09

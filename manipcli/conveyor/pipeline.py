@@ -35,7 +35,7 @@ from manipcli.conveyor.grasping import (
     symmetry_turns,
 )
 from manipcli.conveyor.planning import DEFAULT_RESOLUTION, path_valid, shortcut
-from manipcli.conveyor.timing import TimedTrajectory, time_parameterize
+from manipcli.conveyor.timing import TimedTrajectory, time_parameterize, trajectory_valid
 from manipcli.extension_points import Planner, PlanningProblem, PlanResult
 from manipcli.grasps.database import Grasp
 from manipcli.transforms import rot_z
@@ -108,6 +108,19 @@ class PickPlan:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+#: clearance (m) a motion to a pregrasp keeps from an object resting in its way
+RESTING_CLEARANCE = 0.005
+#: where a motion clear of a resting object joins the approach: this far (m) behind the
+#: pregrasp along the approach (4 cm: the detour adds ~0.2 s to traj_p; 6 cm and 8 cm
+#: above it added 0.5 s)
+APPROACH_BACK = 0.04
+
+
+class _AlwaysValid:
+    def batch(self, Q: np.ndarray) -> np.ndarray:
+        return np.ones(len(Q), dtype=bool)
+
+
 #: how far (m) the hand may stray from a straight hand line (``ArmPlanner.cartesian_line``)
 LINE_TOLERANCE = 0.003
 
@@ -165,6 +178,48 @@ class UprightValidity:
         R = panda.link_frames_batch(Q, self.collision.T_world_base)[:, 7, :3, :3]
         z = R[:, 2, :]  # the world vertical in each hand frame: row 2 of R
         return ok & (z @ self.z_ref >= self.cos_tol)
+
+
+class RestingObject:
+    """Clearance of the arm from an object resting in its path, from the object's model.
+
+    The planner's collision model holds only the cell (as in the paper: a moving object
+    is upstream while the arm moves to its pregrasp). An object at rest in front of the
+    arm is there all along, and a joint-space motion to a pregrasp beside it can sweep
+    the hand through it. ``T_world_obj``: the object's pose as perceived (never the
+    truth); ``sdf``: its model's signed distance field. ``clearance(Q)`` (N,): the
+    smallest signed distance (m) of the arm's spheres from the object.
+    """
+
+    def __init__(self, sdf, T_world_obj: np.ndarray, collision: ArmCollision) -> None:
+        self.sdf = sdf
+        T = np.asarray(T_world_obj, dtype=float)
+        self.R, self.t = T[:3, :3], T[:3, 3]
+        self.collision = collision
+
+    def clearance(self, Q: np.ndarray) -> np.ndarray:
+        Q = np.asarray(Q, dtype=float).reshape(-1, panda.N_JOINTS)
+        s = self.collision.spheres_batch(Q)  # (N, n, 4), world
+        local = (s[..., :3] - self.t) @ self.R  # into the object frame
+        d = self.sdf(local.reshape(-1, 3)).reshape(s.shape[:2]) - s[..., 3]
+        return d.min(axis=1)
+
+
+class _ClearOf:
+    """Validity: ``col`` and at least ``threshold`` (m) from a ``RestingObject``."""
+
+    def __init__(self, col, resting: RestingObject, threshold: float) -> None:
+        self.col, self.resting, self.threshold = col, resting, float(threshold)
+
+    def batch(self, Q: np.ndarray) -> np.ndarray:
+        Q = np.asarray(Q, dtype=float).reshape(-1, panda.N_JOINTS)
+        ok = np.asarray(self.col.batch(Q), dtype=bool)
+        if ok.any():
+            ok[ok] &= self.resting.clearance(Q[ok]) >= self.threshold
+        return ok
+
+    def __call__(self, q: np.ndarray) -> bool:
+        return bool(self.batch(np.asarray(q, dtype=float)[None])[0])
 
 
 class ArmPlanner:
@@ -309,11 +364,15 @@ class ArmPlanner:
         rng: np.random.Generator,
         q_start: np.ndarray | None = None,
         grasp_budget: float | None = None,
+        resting: RestingObject | None = None,
     ) -> tuple[PickPlan | None, dict[str, Any]]:
         """traj_p and traj_g for the object, or None; info holds timings (ms) and counts.
 
         ``grasp_budget`` (s of wall time): how long grasp selection may take before it
-        settles for the tuples found (a moving object's time is short)."""
+        settles for the tuples found (a moving object's time is short). ``resting``: the
+        object, if it is at rest where the arm moves (a static pick): a traj_p that
+        sweeps the arm through it is replaced by one that comes to the pregrasp along
+        the approach from behind it (``_approach_clear_of``)."""
         t0 = time.perf_counter()
         start = self.q_wait if q_start is None else np.asarray(q_start, dtype=float)
         deadline = None if grasp_budget is None else t0 + max(float(grasp_budget), 0.0)
@@ -348,6 +407,16 @@ class ArmPlanner:
         info["planning_ms"] = 1e3 * (t3 - t1)  # planner + shortcutting, as the paper reports
         chosen = tuples[int(result.goal_index)]
         traj_p = time_parameterize(path, self.speed_scale, self.collision, self.resolution)
+        if resting is not None and not self._clear_of(traj_p, resting, chosen.q_pregrasp):
+            order = [chosen] + [g for g in tuples if g is not chosen]
+            detour = self._approach_clear_of(start, order, resting, rng)
+            info["detour"] = detour is not None
+            if detour is not None:
+                chosen, path, traj_p = detour
+            t3b = time.perf_counter()
+            info["detour_ms"] = 1e3 * (t3b - t3)
+            info["planning_ms"] += info["detour_ms"]  # part of planning to the pregrasp
+            t3 = t3b
         traj_g = time_parameterize(
             np.array([chosen.q_pregrasp, chosen.q_grasp, chosen.q_postgrasp]), self.speed_scale
         )
@@ -364,6 +433,59 @@ class ArmPlanner:
             info=dict(result.info),
         )
         return plan, info
+
+    def _clear_threshold(self, resting: RestingObject, q_pregrasp: np.ndarray) -> float:
+        """Least clearance from a resting object a motion to ``q_pregrasp`` must keep (m):
+        ``RESTING_CLEARANCE``, or a little less than the pregrasp's own (the coarse hand
+        spheres may already reach into the object there, where the real fingers do not)."""
+        end = float(resting.clearance(q_pregrasp)[0])
+        return min(RESTING_CLEARANCE, end - 0.003)
+
+    def _clear_of(self, traj: TimedTrajectory, resting: RestingObject, q_pregrasp) -> bool:
+        """Whether the timed motion ``traj`` keeps clear of ``resting`` (sampled densely)."""
+        valid = _ClearOf(_AlwaysValid(), resting, self._clear_threshold(resting, q_pregrasp))
+        return trajectory_valid(traj, valid, self.resolution)
+
+    def _approach_clear_of(
+        self,
+        start: np.ndarray,
+        tuples: list[GraspTuple],
+        resting: RestingObject,
+        rng: np.random.Generator,
+    ) -> tuple[GraspTuple, np.ndarray, TimedTrajectory] | None:
+        """A traj_p clear of ``resting``: planned (cell and object as obstacles) to a
+        configuration ``APPROACH_BACK`` behind the pregrasp along the approach, then the
+        hand's straight line to it. The first of ``tuples`` that has one."""
+        for g in tuples:
+            valid = _ClearOf(self.collision, resting, self._clear_threshold(resting, g.q_pregrasp))
+            a = g.T_grasp[:3, 3] - g.T_pregrasp[:3, 3]
+            a /= max(float(np.linalg.norm(a)), 1e-9)
+            T_back = g.T_pregrasp.copy()
+            T_back[:3, 3] -= APPROACH_BACK * a
+            line = self.cartesian_line(g.q_pregrasp, T_back)
+            if line is None:
+                continue
+            line = line[::-1]  # from behind and above, ending at the pregrasp itself
+            if not path_valid(line, valid, self.resolution):
+                continue
+            problem = ArmProblem(
+                start=start,
+                goals=[line[0]],
+                lower=panda.LOWER,
+                upper=panda.UPPER,
+                is_valid=valid,
+                time_limit=self.time_limit,
+                resolution=self.resolution,
+                kinematics=self.kinematics,
+            )
+            result = self.planner.plan(problem, rng)
+            if result.path is None:
+                continue
+            path = np.vstack([shortcut(result.path, valid, self.resolution), line[1:]])
+            traj = time_parameterize(path, self.speed_scale, valid, self.resolution)
+            if trajectory_valid(traj, valid, self.resolution):
+                return g, path, traj
+        return None
 
     # ------------------------------------------------------------------ place and return
 
@@ -592,7 +714,10 @@ class ArmPlanner:
         self, q: np.ndarray, distance: float, up: float = 0.0, rise: float = 0.0
     ) -> TimedTrajectory | None:
         """The hand back along its (horizontal) approach by ``distance`` (rising ``rise`` on
-        the way: the forearm clears the bin's rim), then ``up``; or None."""
+        the way: the forearm clears the bin's rim), then ``up`` (or less, as far as the
+        hand's straight line goes); or None. A steep approach (from above, a rim grasp)
+        backs out along the hand's own axis instead: straight up would drag the rim
+        the fingers straddle sideways."""
         q = np.asarray(q, dtype=float)
         T = panda.fk(q, self.T_world_base)
         # back out horizontally: a tilted approach would lift a drip pan or a handle
@@ -600,9 +725,9 @@ class ArmPlanner:
         back = T[:3, 2].copy()
         back[2] = 0.0
         n = float(np.linalg.norm(back))
-        if n < 0.7:  # a steep approach (a rim grasp) backs out upwards: the ``up`` part
-            distance = 0.0
-        if distance > 0:
+        if distance > 0 and n < 0.7:
+            T[:3, 3] -= distance * T[:3, 2]
+        elif distance > 0:
             T[:3, 3] -= distance * back / n
             T[2, 3] += rise
         # straight hand lines, not joint-space lines: a joint line's hand path bows by
@@ -613,11 +738,13 @@ class ArmPlanner:
             if back_path is None:
                 return None
             path.extend(back_path[1:])
-        if up > 0:
-            T[2, 3] += up
-            up_path = self.cartesian_line(path[-1], T)
+        for u in (up, 0.6 * up, 0.4 * up) if up > 0 else ():
+            T_up = T.copy()
+            T_up[2, 3] += u
+            up_path = self.cartesian_line(path[-1], T_up)
             if up_path is not None:
                 path.extend(up_path[1:])
+                break
         p = np.array(path)
         col = ArmCollision(self.T_world_base, self.place_obstacles, 0.0)  # leaving: no margin
         if len(p) < 2 or not path_valid(p, col, self.resolution):

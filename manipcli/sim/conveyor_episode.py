@@ -71,7 +71,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
     from manipcli.conveyor.grasping import predict_arrival
     from manipcli.conveyor.layout import ConveyorLayout
     from manipcli.conveyor.perception import Perception
-    from manipcli.conveyor.pipeline import ArmPlanner
+    from manipcli.conveyor.pipeline import ArmPlanner, RestingObject
     from manipcli.conveyor.timing import pick_feasible
     from manipcli.conveyor.tracking import Tracker
     from manipcli.grasps.database import load_database
@@ -258,6 +258,15 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                     else arrival.t_pred - t_now - TYPICAL_MOTION - cfg.planning_time
                 )
                 w1 = time.perf_counter()
+                # a static object stands where the arm moves all along: traj_p keeps
+                # clear of it as perceived (a moving one is upstream meanwhile)
+                resting = None
+                if arrival.t_pred is None:
+                    resting = RestingObject(
+                        model.sdf(),
+                        arrival.T_world_obj(layout.belt_height),
+                        arm_planners[k].collision,
+                    )
                 plan, info = arm_planners[k].plan_pick(
                     arrival,
                     grasps,
@@ -265,6 +274,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                     layout.belt_height,
                     rng,
                     grasp_budget=budget,
+                    resting=resting,
                 )
                 t_now += max(time.perf_counter() - w1, cfg.planning_latency)
                 attempt = {
@@ -274,6 +284,8 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                     "grasps": info.get("grasp_counts"),
                     "reason": info.get("reason"),
                 }
+                if "detour" in info:
+                    attempt["detour"] = info["detour"]
                 if "planning_ms" in info:
                     rec["planning_ms"].append(info["planning_ms"])
                     attempt["planning_ms"] = info["planning_ms"]
