@@ -18,6 +18,19 @@ for name in "${names[@]}"; do
   manip model-object "$name" --composite "objects/$name/source.toml" --out objects --runs-dir "$runs" -q
   rm -f "grasps/$name.toml"
   manip record-grasp "$name" --hand parallel-jaw --sample 24 --verify --seed 1 --runs-dir "$runs" -q
+  # parallel-jaw grasps chosen by hand where the sampled ones leave a gap on the belt
+  # (docs/conveyor.md): the big basket by its handle (an unblocked grasp at every yaw);
+  # the spritzer from above closing 30° off its head's axis (every sampled grasp closes
+  # along that axis or reaches in from the side: lying across the belt, no grasp was
+  # left that neither chases the object nor puts a finger in its path)
+  case "$name" in
+    bigbasket) manip record-grasp bigbasket --hand parallel-jaw \
+         --grasp "0 0 0.305 3.14159 0 0" --grasp "0 0 0.305 3.14159 0 3.14159" \
+         --grasp "-0.03 0 0.303 3.14159 0 0" --verify --runs-dir "$runs" -q ;;
+    spritzer) manip record-grasp spritzer --hand parallel-jaw \
+         --grasp "-0.0024 0.0003 0.2832 3.1416 0.0 -2.5999" \
+         --grasp "0.0 0.0 0.284 3.1416 0.0 2.6180" --verify --seed 5 --runs-dir "$runs" -q ;;
+  esac
   # the tactile paper's objects also get Barrett hand grasps: their goal grasps; the
   # conveyor's objects too (the tactile system accepts every object with one)
   case " $TACTILE " in
