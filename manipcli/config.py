@@ -463,6 +463,11 @@ class ConveyorConfig(Section):
     planner: str = Field(
         "ompl", description="Planner plugin (manip.planners): ompl, ompl:ALGORITHM or arastar."
     )
+    place_planner: str = Field(
+        "ompl",
+        description="Planner plugin for the upright place path and the return, when their "
+        "straight moves fail (the planner setting is the pick's, the one the paper compared).",
+    )
     planning_time: float = Field(0.2, gt=0, description="Time limit of one planner call (s).")
     place_planning_time: float = Field(
         2.0,

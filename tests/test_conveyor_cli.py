@@ -86,6 +86,8 @@ def test_bad_inputs_are_one_line_errors(manip):
         manip("simulate-conveyor", "--planner", "ompl:Dijkstra", "--picks", "1"), "Dijkstra"
     )
     assert_bad_input(manip("simulate-conveyor", "--objects", "unicorn", "--picks", "1"), "unicorn")
+    place = ("--set", "conveyor.place_planner=nosuch", "--picks", "1")
+    assert_bad_input(manip("simulate-conveyor", *place), "planner", "nosuch")
 
 
 def test_summary_figures_from_records():

@@ -310,3 +310,39 @@ def test_a_steep_release_backs_out_along_the_hand_axis():
     assert np.linalg.norm(hand[k] - (T[:3, 3] - 0.10 * a)) < 0.004
     assert np.allclose(hand[k:, :2], hand[k, :2], atol=0.004)
     assert hand[-1, 2] - hand[k, 2] > 0.09
+
+
+class _Counting:
+    """A planner plugin passed through, its calls counted."""
+
+    def __init__(self, planner):
+        self.planner, self.calls = planner, 0
+
+    def plan(self, problem, rng):
+        self.calls += 1
+        return self.planner.plan(problem, rng)
+
+
+def test_the_place_path_comes_from_the_place_planner():
+    """A postgrasp of the report's dynamic ARA* run (the small basket's side grasp, arm
+    upper arm rolled over) whose upright path into the bin needs a planner: the place
+    planner (OMPL) is asked, not the pick planner, and finds one."""
+    layout = ConveyorLayout()
+    site = layout.arms[0]
+    pick, place = _Counting(AraStarPlanner()), _Counting(OmplPlanner())
+    arm = ArmPlanner(
+        site.T_world_base,
+        layout.arm_obstacles(site),
+        pick,
+        drop_point=site.drop_point,
+        place_obstacles=layout.arm_place_obstacles(site),
+        place_planner=place,
+    )
+    q_post = np.array([1.6043, -1.2979, -1.7221, -1.9908, -0.0076, 2.2281, -0.9653])
+    attached = np.array([0.0, 0.0, 0.045, 0.04])
+    traj, info = arm.plan_place(q_post, np.random.default_rng(0), attached, hang=0.1)
+    assert info["method"] == "planner" and place.calls >= 1 and pick.calls == 0
+    assert traj is not None, info
+    # upright all the way: the constraint the planner was given
+    valid = arm.upright_valid(arm.kinematics.fk(q_post)[:3, :3], attached)
+    assert path_valid(traj.waypoints, valid, DEFAULT_RESOLUTION)

@@ -163,12 +163,15 @@ def simulate_conveyor(
         raise BadInput("no objects to put on the belt", "give --objects NAME ...")
     resolved = inv.resolved
     planner_name = cfg.planner
-    base = planner_name.partition(":")[0]
-    cls = plugins.plugin_class("planners", base)
-    planner_cfg = resolved.plugin_config("planners", base, cls.Config).model_dump()
-    if ":" in planner_name:
-        planner_cfg["algorithm"] = planner_name.partition(":")[2]
-    cls(cls.Config(**planner_cfg))  # a wrong name or setting fails here, not in a worker
+    planner_configs: dict[str, dict] = {}
+    for name in (planner_name, cfg.place_planner):
+        base = name.partition(":")[0]
+        cls = plugins.plugin_class("planners", base)
+        planner_configs[base] = resolved.plugin_config("planners", base, cls.Config).model_dump()
+        checked = dict(planner_configs[base])
+        if ":" in name:  # the algorithm named after the colon (applied in the worker too)
+            checked["algorithm"] = name.partition(":")[2]
+        cls(cls.Config(**checked))  # a wrong name or setting fails here, not in a worker
     # perception must know every type it may see: the configured set plus the asked ones
     known = list(dict.fromkeys([*cfg.objects, *names]))
     models = {}
@@ -196,7 +199,8 @@ def simulate_conveyor(
             "conveyor": cfg.model_dump(),
             "sim": inv.config.sim.model_dump(),
             "planner": planner_name,
-            "planner_config": {base: planner_cfg},
+            "place_planner": cfg.place_planner,
+            "planner_config": planner_configs,
             "belt_speed": cfg.belt_speed,
         }
         for i in range(picks)

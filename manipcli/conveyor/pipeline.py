@@ -243,6 +243,7 @@ class ArmPlanner:
         resolution: float = DEFAULT_RESOLUTION,
         place_obstacles: list | None = None,
         drop_radius: float = 0.12,
+        place_planner: Planner | None = None,
     ) -> None:
         self.T_world_base = np.asarray(T_world_base, dtype=float)
         self.obstacles = list(obstacles)
@@ -251,6 +252,8 @@ class ArmPlanner:
         self.collision = ArmCollision(self.T_world_base, obstacles, margin=margin)
         self.grasp_collision = ArmCollision(self.T_world_base, obstacles, margin=-0.005)
         self.planner = planner
+        # the place and return motions' planner (when their straight moves fail)
+        self.place_planner = planner if place_planner is None else place_planner
         self.q_wait = np.asarray(q_wait, dtype=float)
         self.drop_point = drop_point
         self.time_limit = float(time_limit)
@@ -592,7 +595,7 @@ class ArmPlanner:
                 time_limit=self.place_time_limit,
                 resolution=self.resolution,
             )
-            result = self.planner.plan(problem, rng)
+            result = self.place_planner.plan(problem, rng)
             if result.path is None:
                 info["reason"] = "planner found no upright path"
                 return None, info
@@ -780,7 +783,7 @@ class ArmPlanner:
                 time_limit=max(self.time_limit, 0.5),
                 resolution=self.resolution,
             )
-            result = self.planner.plan(problem, rng)
+            result = self.place_planner.plan(problem, rng)
             if result.path is None:
                 return None, {"reason": "no return path"}
             path = shortcut(result.path, col, self.resolution)

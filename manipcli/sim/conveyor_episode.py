@@ -105,6 +105,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
         "tracks": [],
     }
     planner = _planner(p["planner"], p.get("planner_config", {}))
+    place_planner = _planner(p.get("place_planner", p["planner"]), p.get("planner_config", {}))
 
     with World(SimConfig(**p["sim"])) as world:
         scene = build_scene(world, layout, belt_speed)
@@ -124,6 +125,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 chase_angle=math.radians(cfg.chase_angle_deg),
                 upright_tolerance=math.radians(cfg.upright_tolerance_deg),
                 place_obstacles=layout.arm_place_obstacles(site),
+                place_planner=place_planner,
             )
             for site in layout.arms
         ]
