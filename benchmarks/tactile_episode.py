@@ -9,7 +9,7 @@ context) already loaded, as a worker has it from its second trial on. Times are 
 time of this process (``time.process_time``: pybullet runs in it, DIRECT mode), which on
 an idle machine is the wall time; on the shared machine the wall time mostly measures
 the other jobs. The results script
-(``examples/tactile/results.sh``) runs about 8,500 such episodes, so this is the figure
+(``examples/tactile/results.sh``) runs about 9,100 such episodes, so this is the figure
 that decides how long the report takes. The per-action figure ``tactile_action`` divides
 each episode's time by its number of executed WRTs (the final grasp included): it does not
 depend on how many actions the strategy happened to take.
