@@ -3,7 +3,9 @@
 Trials run in this process, one after another (what one worker of the local executor
 does), with the default config: the simple hand, a bin of six markers. Target (issue 5):
 8,000 grasps and 1,000 trials of each of three tasks in at most 30 minutes on 2 cores,
-i.e. roughly 8000 / r_g + 3000 / r_t <= 3600 worker-seconds.
+i.e. roughly 8000 / r_g + 3000 / r_t <= 3600 worker-seconds. The ``*_cpu`` figures are
+the same trials' CPU seconds per trial: on the shared machine the wall rates follow the
+other engineers' load, CPU time much less (8000 c_g + 3000 c_t <= 3600 CPU s).
 """
 
 from __future__ import annotations
@@ -43,13 +45,18 @@ def _payloads() -> tuple[dict, dict]:
     return grasp, task
 
 
-def _rate(fn, payload: dict, seed: int) -> float:
+def _run(fn, payload: dict, seed: int, clock) -> float:
+    """Seconds of ``clock`` per trial over ``_TRIALS`` trials run in this process."""
     from manipcli.executors.trials import Trial
 
-    start = time.perf_counter()
+    start = clock()
     for i in range(_TRIALS):
         fn(Trial(index=i, seed=seed, payload=payload))
-    return _TRIALS / (time.perf_counter() - start)
+    return (clock() - start) / _TRIALS
+
+
+def _rate(fn, payload: dict, seed: int) -> float:
+    return 1.0 / _run(fn, payload, seed, time.perf_counter)
 
 
 @figure("collect_grasps_rate", "trials/s", repeat=2)
@@ -66,3 +73,19 @@ def collect_task_rate() -> float:
     from manipcli.sim.postgrasp import task_trial
 
     return _rate(task_trial, _payloads()[1], seed=2)
+
+
+@figure("collect_grasp_cpu", "CPU s/trial", repeat=2)
+def collect_grasp_cpu() -> float:
+    """CPU seconds per blind bin grasp (the trials of collect_grasps_rate)."""
+    from manipcli.sim.postgrasp import grasp_trial
+
+    return _run(grasp_trial, _payloads()[0], 1, time.process_time)
+
+
+@figure("collect_task_cpu", "CPU s/trial", repeat=2)
+def collect_task_cpu() -> float:
+    """CPU seconds per place-task trial (the trials of collect_task_rate)."""
+    from manipcli.sim.postgrasp import task_trial
+
+    return _run(task_trial, _payloads()[1], 2, time.process_time)

@@ -241,7 +241,7 @@ class BlindGraspConfig(Section):
         0.8, gt=0, description="Longest wait for the closing fingers to stop (s)."
     )
     stop_tol: float = Field(
-        0.005,
+        0.01,
         gt=0,
         description="The fingers count as stopped when no finger encoder moved more than "
         "this over the last stop_window (rad).",

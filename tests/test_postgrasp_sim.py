@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from functools import cache
 
@@ -101,6 +102,36 @@ def test_blind_grasp_labels_and_state_agree_with_the_world() -> None:
         assert record["failure"] is None
         assert abs(record["x"][0]) < 0.1  # the marker's axis passes near the palm
     assert seen[True] >= 1 and seen[False] >= 1, seen
+
+
+def test_refill_drops_the_same_bodies_in_again_from_a_new_bins_poses() -> None:
+    """A refill after markers were lifted out: the same bodies, back inside the walls and
+    below their top, drawing exactly a new bin's drop poses from the generator; a refill
+    of an identical world ends in identical poses."""
+    from manipcli.sim import bin_scene
+    from manipcli.sim.postgrasp import _bin, _world
+
+    payload = _payload()
+    sx, sy = payload["bin"]["inner_size"]
+    top = payload["bin"]["wall_height"]
+    finals = []
+    for _ in range(2):
+        rng = np.random.default_rng(3)
+        with _world(payload) as world:
+            scene = _bin(world, payload, rng)
+            bodies = list(scene.objects)
+            for k, b in enumerate(bodies[:3]):  # as if a grasp had lifted them out
+                world.set_body_pose(b, T_from_xyz_rpy([0.3, 0.05 * k, 0.3], [0, 0, 0]))
+            new_bin = copy.deepcopy(rng)
+            bin_scene.drop_poses(scene.spec, new_bin)
+            bin_scene.refill(world, scene, rng)
+            assert rng.bit_generator.state == new_bin.bit_generator.state
+            assert scene.objects == bodies
+            coms = np.array([world.body_com(b) for b in bodies])
+            assert np.all(np.abs(coms[:, 0]) < sx / 2) and np.all(np.abs(coms[:, 1]) < sy / 2)
+            assert np.all(coms[:, 2] < top), coms
+            finals.append(coms)
+    assert np.array_equal(finals[0], finals[1])
 
 
 # ------------------------------------------------------------------ task success tests

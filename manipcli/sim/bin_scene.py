@@ -126,7 +126,10 @@ def build_bin(world: World, spec: BinSpec, rng: np.random.Generator) -> BinScene
 
 
 def refill(world: World, scene: BinScene, rng: np.random.Generator) -> None:
-    """Take every object out of the bin and drop a new set in (fresh random poses)."""
-    for body in scene.objects:
-        world.remove_body(body)
-    scene.objects, scene.settled = _drop(world, scene.spec, rng)
+    """Drop the bin's objects in again from fresh random poses (``drop_poses``: the draws
+    of a new bin) and let them rest. The same bodies are teleported to the drop poses and
+    stopped, which gives a pile from the same distribution as removing them and loading
+    the URDF again (about 1.3 ms of CPU per object)."""
+    for body, T in zip(scene.objects, drop_poses(scene.spec, rng), strict=True):
+        world.set_body_pose(body, T)
+    scene.settled = settle(world, scene.objects, scene.spec.settle_seconds)
