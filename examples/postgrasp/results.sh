@@ -29,33 +29,30 @@
 # index, so steps sharing a seed would grasp the same markers the same way, and the
 # validation would re-run grasps the models were fitted on.
 #
-# Duration. Two smoke runs (`bash examples/postgrasp/results.sh 400 80 40 2`, 2026-12-17,
-# 2 workers on the shared 2-core machine while other engineers' jobs and test suites ran)
-# took 35 and 33 minutes end to end and measured:
-#   collect grasps       1.0-1.3 grasps/s (10-12.5 % singulate one marker)
-#   collect task         0.16-0.30 trials/s (perturb), ~0.26 trials/s (predicted); a trial
-#                        takes ~6 grasps from a refilled bin, 70-75 % hold a marker within
-#                        the 10 allowed (postgrasp.collect.grasp.max_attempts) and are judged
-#   fit-sensing, fit-task  10 s each on these sizes; analyse ~20 s
-# At those rates the full size (2,000 grasps, 3 x 1,000 perturbed and 3 x 500 predicted
-# trials) takes about 0.5 h + 3.8 h + 1.6 h = 6 hours with 2 workers on that loaded
-# machine, about 2-3 hours on a quiet one, twice that with 1 worker. TRIALS and VALIDATION
-# count task trials: the judged ones (a marker held) are the 70-75 % above. GRASPS counts
-# blind grasps: at this hand's singulation 2,000 give ~230 held (x, z) pairs, where the
-# paper's Fig. 3 has 2,000 pairs; GRASPS=18000 matches that (about 4 more hours).
+# Duration. The full size (2,000 grasps, 3 x 1,000 perturbed and 3 x 500 predicted
+# trials), 2026-12-18 at 433d8b8 on the quiet 2-core machine with WORKERS=2, took about
+# 36 minutes end to end: collect grasps 3 min (11 grasps/s, 23 % singulate one marker:
+# 466 held), each 1,000 perturbed task trials 6-6.5 min (a trial grasps from refilled bins
+# until one marker is held), each 500 predicted trials 3 min, the fits 4-10 s each,
+# analyse under a minute. On a machine shared with other jobs it takes several times
+# longer (the 2026-12-17 smoke runs, 400 80 40 2, took 33-35 minutes). TRIALS and
+# VALIDATION count task trials: the judged ones (a marker held) are ~92 % of them. GRASPS
+# counts blind grasps: 2,000 give ~470 held (x, z) pairs, where the paper's Fig. 3 has
+# 2,000 pairs; GRASPS=8600 matches that (about 10 more minutes).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 grasps="${1:-2000}"
 trials="${2:-1000}"
 validation="${3:-500}"
 workers="${4:-$(python3 -c 'import os; print(os.cpu_count())')}"
-out="${OUT:-$repo/runs/postgrasp-results}"
-report="${REPORT:-$repo/docs/results-post-grasp.md}"
+cd "$repo"
+# relative to the repository: the report names its runs and command lines by these paths
+out="${OUT:-runs/postgrasp-results}"
+report="${REPORT:-docs/results-post-grasp.md}"
 seed="${SEED:-1}"
 models="$out/models"
 tasks=(place drop insert)
 mkdir -p "$out" "$models"
-cd "$repo"
 
 n_step=0
 step() {  # step NAME ARGS...: one manip command whose run goes to $out/NAME, skipped if
