@@ -30,8 +30,8 @@
 # validation would re-run grasps the models were fitted on.
 #
 # Duration. The full size (2,000 grasps, 3 x 1,000 perturbed and 3 x 500 predicted
-# trials), 2026-12-18 at 433d8b8 on the quiet 2-core machine with WORKERS=2, took about
-# 36 minutes end to end: collect grasps 3 min (11 grasps/s, 23 % singulate one marker:
+# trials), 2026-12-18 at 433d8b8 on the quiet 2-core machine with WORKERS=2, took 34
+# minutes end to end: collect grasps 3 min (11 grasps/s, 23 % singulate one marker:
 # 466 held), each 1,000 perturbed task trials 6-6.5 min (a trial grasps from refilled bins
 # until one marker is held), each 500 predicted trials 3 min, the fits 4-10 s each,
 # analyse under a minute. On a machine shared with other jobs it takes several times
