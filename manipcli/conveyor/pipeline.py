@@ -116,11 +116,6 @@ RESTING_CLEARANCE = 0.005
 APPROACH_BACK = 0.04
 
 
-class _AlwaysValid:
-    def batch(self, Q: np.ndarray) -> np.ndarray:
-        return np.ones(len(Q), dtype=bool)
-
-
 #: how far (m) the hand may stray from a straight hand line (``ArmPlanner.cartesian_line``)
 LINE_TOLERANCE = 0.003
 
@@ -206,14 +201,16 @@ class RestingObject:
 
 
 class _ClearOf:
-    """Validity: ``col`` and at least ``threshold`` (m) from a ``RestingObject``."""
+    """Validity: ``col`` (if given) and at least ``threshold`` (m) from a ``RestingObject``."""
 
     def __init__(self, col, resting: RestingObject, threshold: float) -> None:
         self.col, self.resting, self.threshold = col, resting, float(threshold)
 
     def batch(self, Q: np.ndarray) -> np.ndarray:
         Q = np.asarray(Q, dtype=float).reshape(-1, panda.N_JOINTS)
-        ok = np.asarray(self.col.batch(Q), dtype=bool)
+        ok = np.ones(len(Q), dtype=bool)
+        if self.col is not None:
+            ok = np.asarray(self.col.batch(Q), dtype=bool)
         if ok.any():
             ok[ok] &= self.resting.clearance(Q[ok]) >= self.threshold
         return ok
@@ -446,7 +443,7 @@ class ArmPlanner:
 
     def _clear_of(self, traj: TimedTrajectory, resting: RestingObject, q_pregrasp) -> bool:
         """Whether the timed motion ``traj`` keeps clear of ``resting`` (sampled densely)."""
-        valid = _ClearOf(_AlwaysValid(), resting, self._clear_threshold(resting, q_pregrasp))
+        valid = _ClearOf(None, resting, self._clear_threshold(resting, q_pregrasp))
         return trajectory_valid(traj, valid, self.resolution)
 
     def _approach_clear_of(
@@ -468,7 +465,7 @@ class ArmPlanner:
             line = self.cartesian_line(g.q_pregrasp, T_back)
             if line is None:
                 continue
-            line = line[::-1]  # from behind and above, ending at the pregrasp itself
+            line = line[::-1]  # from behind, ending at the pregrasp itself
             if not path_valid(line, valid, self.resolution):
                 continue
             problem = ArmProblem(
