@@ -53,6 +53,7 @@ def make_table(grid: GridSpec, k: int = 5, fingers: int = 3) -> SimpleNamespace:
         path_u=np.linspace(0.0, 2.0, k),
         depth_profile=np.zeros((*grid.shape, k), np.float32),
         finger_depth=np.zeros((*grid.shape, fingers), np.float32),
+        first_contact_u=np.full(grid.shape, np.inf, np.float32),  # never stops
     )
 
 
@@ -259,6 +260,45 @@ def test_fingers_that_closed_freely_rule_out_poses_they_would_have_hit(box_sdf):
     lik = log_likelihood(b, INFO, touched, table, box_sdf, params.observation)
     ref = log_likelihood(b, INFO, touched, make_table(g), box_sdf, params.observation)
     np.testing.assert_array_equal(lik, ref)
+
+
+def test_a_free_finger_says_nothing_where_the_cell_itself_stopped_elsewhere():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    table = make_table(g)
+    table.finger_depth[..., 2] = 0.03  # finger 2's sweep would hit the object everywhere
+    early = g.centres()[..., 0] < 0.0
+    table.first_contact_u[early] = 1.5  # cells with x < 0 stop the hand at u = 1.5
+    params = ObservationParams(sensor_finger={"f1_tip": 0, "f3_tip": 2})
+    # the hand stopped at u = 1.5 and finger 2 closed freely: only the cells that stop
+    # there are ruled out by it; the others' sweep (from their end pose) is not evidence
+    stopped = observation(np.eye(4), arm_contact=True, stop_u=1.5)
+    lik = log_likelihood(b, INFO, stopped, table, None, params)
+    assert np.all(lik[early] < -10.0)
+    np.testing.assert_array_equal(lik[~early], 0.0)
+    # the hand completed its path: now the cells that complete it are the ones judged
+    done = log_likelihood(b, INFO, observation(np.eye(4)), table, None, params)
+    assert np.all(done[~early] < -10.0)
+    np.testing.assert_array_equal(done[early], 0.0)
+
+
+def test_a_reading_pushed_below_the_base_by_noise_is_scored_against_the_side(box_sdf):
+    # a fingertip on the +x face 3 mm above the table, read 4 mm too low (1 mm below the
+    # base) and with the face's normal: as read, the nearest face is the base, whose
+    # normal points down (90 degrees off); read at the floor it is the +x face
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    obs = observation(np.eye(4), [reading(np.eye(4), (BOX[0] / 2, 0.0, -0.001), (1, 0, 0))])
+    table = make_table(g)
+    as_read = log_likelihood(b, INFO, obs, table, box_sdf, ObservationParams())
+    floored = log_likelihood(b, INFO, obs, table, box_sdf, ObservationParams(floor_z=0.01))
+    true = g.nearest_index(np.zeros((1, 3)))[0][0]
+    true = tuple(int(v) for v in true)
+    assert floored[true] - as_read[true] > 1.0  # the right pose is no longer penalised
+    assert floored[true] > -0.5
+    # and the reading still locates the face: 1 cm off along x is far less likely
+    off = tuple(int(v) for v in g.nearest_index(np.array([[0.01, 0.0, 0.0]]))[0][0])
+    assert floored[off] < floored[true] - 1.0
 
 
 # ------------------------------------------------------------------------------------

@@ -132,7 +132,7 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     from manipcli.tactile.decision import DecisionContext
     from manipcli.tactile.episode import grid_observation_params
     from manipcli.tactile.grid import GridSpec
-    from manipcli.tactile.likelihood import ObservationParams, sdf_sampler
+    from manipcli.tactile.likelihood import READING_FLOOR, ObservationParams, sdf_sampler
     from manipcli.tactile.observation_space import cached_build
     from manipcli.tactile.table import ObservationTable
     from manipcli.tactile.wrt import load_wrts
@@ -148,8 +148,11 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     grid = GridSpec(tuple(g["n"]), tuple(g["step"]), float(g["period"]))
     belief0 = initial_belief(grid, (0.0, 0.0, 0.0), tuple(p["sigma"]))
     radius = float(np.linalg.norm(np.asarray(model.mesh().vertices)[:, :2], axis=1).max())
+    base = float(np.asarray(model.mesh().vertices)[:, 2].min())  # resting on the table
     observation = grid_observation_params(
-        grid, radius, ObservationParams(sensor_finger=sensor_fingers(hand))
+        grid,
+        radius,
+        ObservationParams(sensor_finger=sensor_fingers(hand), floor_z=base + READING_FLOOR),
     )
     params = BeliefParams(observation)
     goal_region = GoalRegion(**p["goal_region"])

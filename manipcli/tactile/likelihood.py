@@ -51,6 +51,19 @@ class ObservationParams:
     cell whose prior times the table terms is within ``prune_nats`` of the best cell,
     provided the mass so ignored is at most ``tolerance`` of the posterior normaliser
     (otherwise every cell is evaluated). A sparse belief then costs little.
+    floor_z: object-frame height below which a reading is read as if at it (None: as
+    read). The object's base rests on the table and is never touched, but a reading near
+    the table has height noise (σ 5 mm) that puts it below the base, where the field's
+    nearest face is the base itself, with a downward normal: the reading then counts
+    against every pose that is right (a 5–10 mm error read as 30–110° off). Read at
+    ``base + READING_FLOOR`` the nearest face is the side the sensor touched (the paper
+    scores a reading against the face that explains it, section 4.3.1).
+    stop_match_u: a finger that closed without a reading counts against a cell (its
+    ``finger_depth``) only where the cell's own stop (``first_contact_u``) is within
+    this much path parameter of the observed one (both completed, or both stopped): the
+    sweep was computed from the cell's stop pose and says nothing about a hand that
+    stopped elsewhere, which the readings explain (a fingertip on a rim that the model's
+    fingertip passes by 2 mm would otherwise rule out the right pose by 20 nats).
     """
 
     sigma_depth: float = 0.005
@@ -60,6 +73,8 @@ class ObservationParams:
     sensor_finger: Mapping[str, int] = field(default_factory=dict)
     prune_nats: float = 30.0
     tolerance: float = 1e-9
+    floor_z: float | None = None
+    stop_match_u: float = 0.1
 
 
 class SdfSampler:
@@ -273,6 +288,10 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.where(n > 0, n, 1.0)
 
 
+#: how far above the object's base (m) ``ObservationParams.floor_z`` is put: twice the
+#: fingertips' σ, so that the base is never the nearest face of a reading on the side
+READING_FLOOR = 0.01
+
 #: target x-y spacing (m) of the planes of a sampler, and the cap on its resampled values
 FINE_SPACING = 0.001
 MAX_FINE = 4_000_000
@@ -445,9 +464,16 @@ def _table_log_terms(table: Any, observation: Any, params: ObservationParams) ->
         }
         fd = np.asarray(table.finger_depth)
         fd = fd.reshape(-1, fd.shape[-1])
+        # A finger's sweep was computed from the cell's own stop; it says nothing about a
+        # hand that stopped elsewhere (a fingertip on a rim the model's passes by 2 mm)
+        fc = np.asarray(table.first_contact_u, dtype=np.float32).reshape(-1)
+        if observation.arm_contact:
+            same = np.abs(fc - np.float32(observation.stop_u)) <= params.stop_match_u
+        else:
+            same = ~np.isfinite(fc)
         for f in range(fd.shape[1]):
             if f not in touched:
-                out += c * fd[:, f] ** 2
+                out += np.where(same, c * fd[:, f] ** 2, np.float32(0))
     return out
 
 
@@ -488,6 +514,8 @@ def reading_log_terms(
     pos = pos @ T_est_world[:3, :3].T + T_est_world[:3, 3]
     nrm = nrm @ T_est_world[:3, :3].T
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    if params.floor_z is not None:
+        pos[:, 2] = np.maximum(pos[:, 2], params.floor_z)
     planes, layer, z_out = sampler.rows(pos[:, 2])
     fs, (Hx, Hy) = planes.spacing, planes.shape
     R = len(readings)
