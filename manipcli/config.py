@@ -181,6 +181,14 @@ class SimulateTactileConfig(Section):
     )
     speed: float = Field(0.1, gt=0, description="Speed of guarded moves (m/s).")
     snapshots: bool = Field(True, description="Record a belief snapshot after every step.")
+    refine: str = Field(
+        "low",
+        description="Finer grid (±3σ of low, σx,σy,σθ, or none) the belief moves onto once "
+        "refine_mass of it lies inside that grid around the MAP (the paper's adaptive grid).",
+    )
+    refine_mass: float = Field(
+        0.995, gt=0, le=1, description="Belief mass the finer grid must hold to move onto it."
+    )
 
 
 class TactileConfig(Section):

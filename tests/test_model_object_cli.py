@@ -7,6 +7,7 @@ import pytest
 import trimesh
 from cli_helpers import assert_bad_input
 
+from manipcli.objects.model import load_model
 from manipcli.runs.reader import read_run
 
 
@@ -21,6 +22,11 @@ def test_mesh_in_metres_gives_a_complete_model(manip, tmp_path):
     for name in ("model.toml", "model.urdf", "collision.obj", "convex.obj", "sdf.npz"):
         assert (root / name).exists(), name
         assert any(a.endswith(name) for a in out["artifacts"])
+    # the field of the convex parts the simulator collides with: for a convex ball it is
+    # the mesh's own, to within the hull's facets
+    model = load_model(root, name="ball")
+    assert (root / "contact_sdf.npz").exists()
+    assert np.abs(model.contact_sdf().values - model.sdf().values).max() < 0.002
     assert out["symmetry"] == "Cinf"
     assert out["extents"] == pytest.approx([0.08] * 3, abs=0.003)
     run = read_run(tmp_path / out["run"])

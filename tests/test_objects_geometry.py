@@ -17,7 +17,12 @@ from manipcli.objects.properties import (
     topple_probabilities,
 )
 from manipcli.objects.repair import repair_mesh
-from manipcli.objects.sdf import SignedDistanceField, SurfaceDistance, compute_sdf
+from manipcli.objects.sdf import (
+    SignedDistanceField,
+    SurfaceDistance,
+    compute_parts_sdf,
+    compute_sdf,
+)
 from manipcli.objects.symmetry import detect_symmetry, parse_symmetry
 
 TOL = 0.003  # the default symmetry tolerance (m)
@@ -399,6 +404,36 @@ def test_sdf_of_a_box_is_exact_and_interpolates():
     far = np.array([[0.0, 0.5, 0.0]])
     assert field(far)[0] == pytest.approx(_box_sdf(far, half)[0], abs=1e-6)
     assert np.all(field(points[:50]) == pytest.approx(field.values.reshape(-1)[:50], abs=1e-7))
+
+
+def test_the_field_of_convex_parts_is_their_union():
+    # two boxes overlapping along x (an L-free "long box"), and a third apart: outside,
+    # the distance to the nearest part; inside, minus the depth in the deepest part
+    a = trimesh.creation.box((0.06, 0.04, 0.04))
+    b = trimesh.creation.box((0.06, 0.04, 0.04))
+    b.apply_translation((0.04, 0.0, 0.0))
+    c = trimesh.creation.box((0.02, 0.02, 0.02))
+    c.apply_translation((0.0, 0.07, 0.0))
+    whole = trimesh.creation.box((0.10, 0.04, 0.04))
+    whole.apply_translation((0.02, 0.0, 0.0))
+    like = compute_sdf(trimesh.util.concatenate([whole, c]), 0.004, 0.02)
+    field = compute_parts_sdf([a, b, c], like)
+    assert field.values.shape == like.values.shape
+    points = field.grid_points().reshape(-1, 3)
+    truth = np.minimum(
+        _box_sdf(points - (0.02, 0.0, 0.0), np.array([0.05, 0.02, 0.02])),
+        _box_sdf(points - (0.0, 0.07, 0.0), np.array([0.01, 0.01, 0.01])),
+    )
+    values = field.values.reshape(-1)
+    outside = truth > 0
+    # (exact near the surface; far from it SurfaceDistance reads coarser samples)
+    np.testing.assert_allclose(values[outside], truth[outside], rtol=0.02, atol=1e-4)
+    # inside, never deeper than the union and of the right sign; exact where one part
+    # alone holds the point deepest (near the outer faces)
+    assert np.all(values[~outside] <= 1e-9)
+    assert np.all(values[~outside] >= truth[~outside] - 1e-9)
+    shallow = ~outside & (truth > -0.004)
+    np.testing.assert_allclose(values[shallow], truth[shallow], atol=1e-4)
 
 
 def test_sdf_round_trips_through_npz(tmp_path):

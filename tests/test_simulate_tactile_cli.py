@@ -98,7 +98,12 @@ def test_rrg_goal_beats_open_loop_from_high_uncertainty_on_the_same_seeds(jar, r
 def test_the_run_records_actions_observations_and_belief_snapshots(jar, runs):
     run = read_run(jar / runs["rrg-goal"]["run"])
     assert len(run.trials) == 8
+    # from high uncertainty the belief moves onto the low-uncertainty grid (2 mm cells)
+    # once concentrated, at most once per episode, and the run says where
+    assert runs["rrg-goal"]["refine"]["step"][0] == pytest.approx(0.002)
+    assert any(t["refined_after"] is not None for t in run.trials)
     for t in run.trials:
+        assert t["refined_after"] is None or 1 <= t["refined_after"] <= len(t["steps"])
         assert t["actions"] == len(t["steps"]) + 1
         assert len(t["selection_ms"]) >= len(t["steps"])
         for step in t["steps"]:
@@ -132,6 +137,7 @@ def test_bad_input(manip, jar, tmp_path):
         manip("simulate-tactile", *COMMON, "--uncertainty", "huge", cwd=jar), "--uncertainty"
     )
     assert_bad_input(manip("simulate-tactile", *COMMON, "--strategy", "guess", cwd=jar), "guess")
+    assert_bad_input(manip("simulate-tactile", *COMMON, "--refine", "fine", cwd=jar), "--refine")
     assert manip("model-object", "peg", "--primitive", "box 0.05 0.05 0.1").returncode == 0
     assert_bad_input(
         manip("simulate-tactile", "--object", "peg", "--trials", "1"),

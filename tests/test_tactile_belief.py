@@ -19,7 +19,9 @@ from manipcli.tactile.belief import (
     LOW_UNCERTAINTY,
     Belief,
     BeliefParams,
+    concentration,
     initial_belief,
+    regrid,
     risk,
     update,
 )
@@ -560,3 +562,45 @@ def test_a_reorientation_is_conditioned_on_its_grasp_before_the_turn(box_sdf):
     got = out.map_offset()
     assert np.linalg.norm(got[:2] - expected[:2]) < 0.004, (got, expected)
     assert abs(got[2] - expected[2]) <= g.step[2] * 1.01
+
+
+# ------------------------------------------------------------------------------------
+# moving the belief onto a finer grid (the paper's adaptive grid)
+
+
+def test_regrid_splits_a_coarse_cell_evenly_and_keeps_the_map_pose():
+    coarse = GridSpec.from_uncertainty(HIGH_UNCERTAINTY, (31, 31, 25))
+    fine = GridSpec.from_uncertainty(LOW_UNCERTAINTY, (31, 31, 25))
+    b = initial_belief(coarse, (0.2, -0.1, 0.3), HIGH_UNCERTAINTY)
+    p = np.zeros(coarse.shape)
+    p[17, 14, 12] = 0.9  # one coarse cell (1 cm × 1 cm × 7.2°) holds nearly everything
+    p[18, 14, 12] = 0.1
+    b = b.with_p(p)
+    assert concentration(b, fine) == pytest.approx(1.0)
+    f = regrid(b, fine, b.map_pose())
+    assert f.grid == fine
+    np.testing.assert_allclose(f.origin, b.map_pose())
+    # the fine cells whose centres lie in the MAP cell share 0.9 evenly, its +x
+    # neighbour's 0.1: the fine belief is the coarse one's density at fine resolution
+    off = relative(b.origin, f.cell_poses())
+    idx, inside = coarse.nearest_index(off)
+    in_map = inside & np.all(idx == (17, 14, 12), axis=-1)
+    in_next = inside & np.all(idx == (18, 14, 12), axis=-1)
+    assert np.ptp(f.p[in_map]) < 1e-12 and np.ptp(f.p[in_next]) < 1e-12
+    assert f.p[in_map].sum() == pytest.approx(0.9, abs=0.02)
+    assert f.p[~(in_map | in_next)].sum() == 0.0
+    # the MAP stays where it was, within a coarse cell
+    assert np.abs(relative(b.map_pose(), f.map_pose())[:2]).max() <= 0.005 + 1e-9
+
+
+def test_concentration_is_what_regrid_keeps():
+    coarse = GridSpec.from_uncertainty(HIGH_UNCERTAINTY, (31, 31, 25))
+    fine = GridSpec.from_uncertainty(LOW_UNCERTAINTY, (31, 31, 25))
+    b = initial_belief(coarse, (0.0, 0.0, 0.0), HIGH_UNCERTAINTY)
+    p = np.zeros(coarse.shape)
+    p[15, 15, 12] = 0.5
+    p[15 + 5, 15, 12] = 0.5  # 5 cm away in x: beyond the fine grid's ±3.1 cm
+    b = b.with_p(p)
+    assert concentration(b, fine) == pytest.approx(0.5)
+    # the wide initial belief is far from concentrated
+    assert concentration(initial_belief(coarse, (0, 0, 0), HIGH_UNCERTAINTY), fine) < 0.1

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from manipcli.grasps.database import GoalRegion
-from manipcli.tactile.belief import initial_belief
+from manipcli.tactile.belief import initial_belief, regrid, risk
 from manipcli.tactile.decision import GRASP, Decision, DecisionContext, Strategy
 from manipcli.tactile.episode import STOP_MAX_ACTIONS, run_episode
 from manipcli.tactile.grid import GridSpec
@@ -25,14 +25,14 @@ def _wrt(name, kind, rotate=0.0):
     return SimpleNamespace(name=name, kind=kind, rotate=rotate, cost=1.0)
 
 
-def _table(name):
+def _table(name, grid=GRID):
     k = 5
     return SimpleNamespace(
         wrt=name,
-        grid=GRID,
+        grid=grid,
         path_u=np.linspace(0.0, 2.0, k),
-        depth_profile=np.zeros((*GRID.shape, k), np.float32),
-        finger_depth=np.zeros((*GRID.shape, 3), np.float32),
+        depth_profile=np.zeros((*grid.shape, k), np.float32),
+        finger_depth=np.zeros((*grid.shape, 3), np.float32),
     )
 
 
@@ -43,10 +43,10 @@ WRTS = {
 }
 
 
-def _ctx(max_actions=3, delta=0.1):
+def _ctx(max_actions=3, delta=0.1, grid=GRID):
     return DecisionContext(
         wrts=WRTS,
-        tables={n: _table(n) for n in WRTS},
+        tables={n: _table(n, grid) for n in WRTS},
         sdf=None,
         params=None,
         goal_region=REGION,
@@ -146,3 +146,32 @@ def test_an_unreachable_goal_is_replaced_by_the_reorientation():
     # the reorientation recentres the belief on where it turned the object
     assert belief.origin[2] != pytest.approx(_belief().origin[2])
     assert episode.grasp_result == "done"
+
+
+def test_a_refined_belief_and_its_context_take_over_from_the_step_it_is_offered():
+    fine_grid = GridSpec((9, 9, 7), (0.002, 0.002, 0.01), 2 * np.pi)
+    fine_ctx = _ctx(max_actions=3, grid=fine_grid)
+    asked, offered, poses = [], [], []
+
+    def refine(b):
+        asked.append(b.grid)
+        if len(asked) < 2:
+            return None
+        offered.append(regrid(b, fine_grid, b.map_pose() + (0.001, 0.0, 0.0)))
+        return offered[0], fine_ctx
+
+    def execute(wrt, T):
+        poses.append(T)
+        return _no_contact(wrt, T)
+
+    episode, belief = run_episode(
+        Always("info-0"), _belief(), _ctx(max_actions=3), execute, lambda w, T: None, refine=refine
+    )
+    # asked after the first and the second update; the second answer is used, and never
+    # asked again
+    assert asked == [GRID, GRID] and episode.refined_after == 2
+    assert belief.grid == fine_grid
+    # the third touch runs at the offered belief's MAP
+    np.testing.assert_allclose(poses[2], T_planar(*offered[0].map_pose()))
+    # the step's risk is the refined belief's
+    assert episode.steps[1].risk_after == pytest.approx(risk(offered[0], REGION))

@@ -9,7 +9,7 @@ app = typer.Typer()
 NAMED_UNCERTAINTY = ("low", "high")
 
 
-def parse_uncertainty(text: str) -> tuple[float, float, float]:
+def parse_uncertainty(text: str, option: str = "--uncertainty") -> tuple[float, float, float]:
     """``low`` | ``high`` | ``σx,σy,σθ`` (m, m, rad) → σ; ``BadInput`` otherwise."""
     from manipcli.cli.precompute_wrt import parse_positive_triple
     from manipcli.tactile.grid import HIGH_UNCERTAINTY, LOW_UNCERTAINTY
@@ -19,10 +19,24 @@ def parse_uncertainty(text: str) -> tuple[float, float, float]:
         return tuple(named[text.strip().lower()])  # type: ignore[return-value]
     return parse_positive_triple(
         text,
-        "--uncertainty",
+        option,
         "low, high or three positive σx,σy,σθ (m, m, rad)",
-        "high or --uncertainty 0.02,0.02,0.2",
+        f"high or {option} 0.02,0.02,0.2",
     )
+
+
+def refine_spec(text: str, spec, n, symmetry_order: int):
+    """The finer grid of ``--refine`` (``none``: None), or None when it is not finer than
+    ``spec`` in x and y (a run already on it, or on a finer one, has nothing to refine)."""
+    from manipcli.tactile.grid import GridSpec
+
+    if text.strip().lower() == "none":
+        return None, None
+    sigma = parse_uncertainty(text, "--refine")
+    fine = GridSpec.from_uncertainty(sigma, n, symmetry_order)
+    if any(f >= c for f, c in zip(fine.step[:2], spec.step[:2], strict=True)):
+        return None, None
+    return fine, sigma
 
 
 def summarise(records: list[dict], level: float = 0.9) -> dict:
@@ -64,6 +78,7 @@ def summarise(records: list[dict], level: float = 0.9) -> dict:
         "trials": "tactile.simulate.trials",
         "target_success": "tactile.simulate.target_success",
         "max_actions": "tactile.simulate.max_actions",
+        "refine": "tactile.simulate.refine",
         "grid": "tactile.grid",
         "workers": "executor.workers",
         "executor_name": "executor.name",
@@ -90,6 +105,11 @@ def simulate_tactile(
     ),
     grid: str | None = typer.Option(
         None, "--grid", help="Belief cells NXxNYxNT over ±3σ (config tactile.grid)."
+    ),
+    refine: str | None = typer.Option(
+        None,
+        "--refine",
+        help="Finer grid the belief moves onto once concentrated: low, σx,σy,σθ or none.",
     ),
     workers: int | None = typer.Option(None, "--workers", min=1, help="Worker processes."),
     executor_name: str | None = typer.Option(
@@ -122,6 +142,7 @@ def simulate_tactile(
     model, hand_obj, database = tactile_inputs(inv, obj, hand)
     goal_region = goal_grasp(database, hand_obj.name, model.name).goal_region
     spec = GridSpec.from_uncertainty(sigma, n, model.symmetry_order)
+    fine, fine_sigma = refine_spec(sim.refine, spec, n, model.symmetry_order)
 
     wrts, wrt_file = current_wrts(cfg.tables_dir, model, hand_obj, database, cfg.wrt)
     inv.artifact(wrt_file)
@@ -133,6 +154,21 @@ def simulate_tactile(
         inv.info(f"computed {len(computed)} observation tables in {time.perf_counter() - t:.1f} s")
     for _, _, path in tables:
         inv.input(path, "observation table")
+    refine_payload = None
+    if fine is not None:
+        with inv.executor() as executor:
+            fine_tables = ensure_tables(
+                cfg.tables_dir, model, hand_obj, wrts, fine, executor=executor
+            )
+        for _, _, path in fine_tables:
+            inv.input(path, "observation table")
+        computed += [f"{name} (refine)" for name, seconds, _ in fine_tables if seconds > 0]
+        refine_payload = {
+            "grid": fine,
+            "tables": {name: path for name, _, path in fine_tables},
+            "sigma": fine_sigma,
+            "mass": sim.refine_mass,
+        }
 
     payload = trial_payload(
         object_name=model.name,
@@ -152,6 +188,7 @@ def simulate_tactile(
         guard=sim.guard,
         speed=sim.speed,
         snapshots=sim.snapshots,
+        refine=refine_payload,
     )
     base_ns = time.time_ns()
 
@@ -205,6 +242,7 @@ def simulate_tactile(
         "strategy_config": strategy_config,
         "uncertainty": list(sigma),
         "grid": list(spec.n),
+        "refine": None if fine is None else {"step": list(fine.step), "mass": sim.refine_mass},
         "target_success": sim.target_success,
         "tables_computed": computed,
         **summary,

@@ -30,11 +30,18 @@ from manipcli.errors import BadInput
 from manipcli.objects import composite as composite_mod
 from manipcli.objects.decompose import convex_parts
 from manipcli.objects.mesh_io import read_mesh_file, write_obj, write_obj_groups
-from manipcli.objects.model import FILE_KEYS, MODEL_FILE, ObjectModel, load_model, model_document
+from manipcli.objects.model import (
+    CONTACT_SDF_FILE,
+    FILE_KEYS,
+    MODEL_FILE,
+    ObjectModel,
+    load_model,
+    model_document,
+)
 from manipcli.objects.primitives import canonical_primitive, parse_primitive, part_mesh
 from manipcli.objects.properties import mass_properties, object_frame_offset, stable_poses
 from manipcli.objects.repair import repair_mesh
-from manipcli.objects.sdf import SurfaceDistance, compute_sdf
+from manipcli.objects.sdf import SurfaceDistance, compute_parts_sdf, compute_sdf
 from manipcli.objects.symmetry import detect_symmetry, parse_symmetry
 from manipcli.objects.urdf import write_urdf
 
@@ -375,6 +382,8 @@ def build_model(
     hulls, notes = convex_parts(solid, config.max_convex_hulls, exact_parts)
     warnings += notes
     t = timings.add("convex_decomposition", t)
+    contact_field = compute_parts_sdf(hulls, field_)
+    t = timings.add("contact_sdf", t)
 
     rgba = options.get("color")
     if rgba is None:
@@ -420,6 +429,7 @@ def build_model(
             collision_file=FILE_KEYS["convex_parts"],
         )
         field_.save(tmp / FILE_KEYS["sdf"])
+        contact_field.save(tmp / CONTACT_SDF_FILE)
         if kind == "primitive":
             (tmp / source_name).write_text(composite_mod.primitive_composite_toml(part))
         else:

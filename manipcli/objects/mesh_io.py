@@ -106,6 +106,35 @@ def write_obj_groups(path: Path, meshes: list[trimesh.Trimesh], names: list[str]
     Path(path).write_text("".join(chunks))
 
 
+def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
+    """The ``o`` groups of an OBJ written by ``write_obj_groups``, one mesh each (a file
+    without groups is one mesh). Raises ValueError on a malformed file."""
+    groups: list[list[list[str]]] = [[]]
+    vertices = []
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("o ") and groups[-1]:
+            groups.append([])
+        elif line.startswith("v "):
+            vertices.append(line[2:].split())
+        elif line.startswith("f "):
+            groups[-1].append([item.split("/")[0] for item in line[2:].split()])
+    try:
+        v = np.array(vertices, dtype=float).reshape(-1, 3)
+        out = []
+        for faces in groups:
+            f = np.array(faces, dtype=np.int64).reshape(-1, 3) - 1
+            if f.size and (f.min() < 0 or f.max() >= len(v)):
+                raise ValueError("a face index is out of range")
+            if f.size:
+                used = np.unique(f)
+                remap = np.full(len(v), -1, dtype=np.int64)
+                remap[used] = np.arange(len(used))
+                out.append(trimesh.Trimesh(v[used], remap[f], process=False))
+    except ValueError as exc:
+        raise ValueError(f"malformed OBJ ({exc})") from None
+    return out
+
+
 def read_obj(path: Path) -> trimesh.Trimesh:
     """Read an OBJ written by ``write_obj`` (every group into one mesh, vertex order kept).
 

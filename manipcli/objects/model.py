@@ -39,6 +39,9 @@ FILE_KEYS = {
     "sdf": "sdf.npz",
 }
 SOURCE_KINDS = ("mesh", "primitive", "composite")
+#: the distance field of the convex parts (``ObjectModel.contact_sdf``); optional: a model
+#: written before it existed computes it on first use
+CONTACT_SDF_FILE = "contact_sdf.npz"
 
 
 @dataclass(frozen=True, eq=False)  # arrays inside: identity equality, hashable
@@ -114,6 +117,30 @@ class ObjectModel:
         if "sdf" not in self._cache:
             self._cache["sdf"] = _load_sdf(self.root, self.name, self.sdf_path)
         return self._cache["sdf"]
+
+    def contact_sdf(self) -> SignedDistanceField:
+        """The signed distance field of the shape the simulator's body has: the union of
+        the convex parts (``convex.obj``, its collision shape) on the grid of ``sdf()``.
+
+        What a hand touching the simulated object feels; ``sdf()`` is the watertight
+        mesh's, which is what the camera renders. The two differ where the decomposition
+        bridges a concavity (a cup's cavity: up to ~1 cm). Read from ``contact_sdf.npz``
+        (written by model-object), else computed from the parts (seconds) and cached.
+        """
+        if "contact_sdf" not in self._cache:
+            path = self.root / CONTACT_SDF_FILE
+            if path.is_file():
+                self._cache["contact_sdf"] = _load_sdf(self.root, self.name, path)
+            else:
+                from manipcli.objects.mesh_io import read_obj_groups
+                from manipcli.objects.sdf import compute_parts_sdf
+
+                try:
+                    parts = read_obj_groups(self.convex_parts_path)
+                except (OSError, ValueError) as exc:
+                    raise _corrupt(self.root, self.name, self.convex_parts_path, str(exc)) from None
+                self._cache["contact_sdf"] = compute_parts_sdf(parts, self.sdf())
+        return self._cache["contact_sdf"]
 
     def planar_symmetry_period(self) -> float:
         """Yaw period of the symmetry: 2π/order, or 0.0 for C∞."""

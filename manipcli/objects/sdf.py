@@ -289,3 +289,40 @@ def compute_sdf(
     return SignedDistanceField(
         values.reshape(tuple(n)).astype(np.float32), origin, float(resolution)
     )
+
+
+def compute_parts_sdf(
+    parts: list[trimesh.Trimesh], like: SignedDistanceField, chunk: int = 100_000
+) -> SignedDistanceField:
+    """Signed distance field of the union of convex ``parts`` on the grid of ``like``.
+
+    The shape the simulator's body has (its collision shape is the object's convex
+    decomposition), where ``compute_sdf`` gives the watertight mesh's: for a thin-walled
+    cup or bowl the decomposition bridges part of the cavity, up to 1–2 cm off the mesh.
+    Outside the union the value is the exact distance to the nearest part (the union's
+    surface there, ``SurfaceDistance`` of all parts' triangles); inside, minus the depth
+    in the part that holds the point deepest (for a convex part the largest of its face
+    planes' distances: exact where one part holds the point, a lower bound of the depth
+    where parts overlap).
+    """
+    union = trimesh.util.concatenate(parts)
+    distance = SurfaceDistance(union, spacing=like.resolution / 4.0)
+    planes = []
+    for part in parts:
+        n = np.asarray(part.face_normals, dtype=float)
+        planes.append((n, np.einsum("ij,ij->i", n, np.asarray(part.triangles)[:, 0])))
+    points = like.grid_points().reshape(-1, 3)
+    values = np.empty(len(points))
+    for start in range(0, len(points), chunk):
+        q = points[start : start + chunk]
+        inside = np.full(len(q), np.inf)  # the most negative plane bound over the parts
+        for n, d in planes:
+            inside = np.minimum(inside, (q @ n.T - d).max(axis=1))
+        out = inside >= 0
+        v = inside.copy()
+        if out.any():
+            v[out] = distance(q[out])
+        values[start : start + chunk] = v
+    return SignedDistanceField(
+        values.reshape(like.values.shape).astype(np.float32), like.origin.copy(), like.resolution
+    )

@@ -88,8 +88,15 @@ def trial_payload(
     guard: str = "sensors",
     speed: float = 0.1,
     snapshots: bool = True,
+    refine: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The picklable, JSON-ready payload of one ``tactile_trial``."""
+    """The picklable, JSON-ready payload of one ``tactile_trial``.
+
+    ``refine``: None, or the finer grid the belief moves onto once ``mass`` of it lies
+    inside that grid around the MAP: ``{"grid": GridSpec, "tables": {name: path},
+    "sigma": (σx, σy, σθ) of the grid's own initial belief (for its reduced observation
+    space), "mass": float}``.
+    """
     return {
         "object": object_name,
         "object_root": str(object_root),
@@ -101,7 +108,7 @@ def trial_payload(
         "strategy_config": dict(strategy_config),
         "wrt_file": str(wrt_file),
         "tables": {k: str(v) for k, v in tables.items()},
-        "grid": {"n": list(grid.n), "step": list(grid.step), "period": grid.theta_period},
+        "grid": _grid_payload(grid),
         "sigma": [float(s) for s in sigma],
         "goal_region": {
             "x": goal_region.x,
@@ -115,11 +122,73 @@ def trial_payload(
         "guard": guard,
         "speed": float(speed),
         "snapshots": bool(snapshots),
+        "refine": None
+        if refine is None
+        else {
+            "grid": _grid_payload(refine["grid"]),
+            "tables": {k: str(v) for k, v in refine["tables"].items()},
+            "sigma": [float(v) for v in refine["sigma"]],
+            "mass": float(refine["mass"]),
+        },
     }
 
 
+def _grid_payload(grid: Any) -> dict[str, Any]:
+    return {"n": list(grid.n), "step": list(grid.step), "period": grid.theta_period}
+
+
+def _context(
+    p: dict[str, Any],
+    grid_doc: dict[str, Any],
+    table_paths: dict[str, str],
+    sigma: tuple[float, float, float],
+    common: dict[str, Any],
+) -> tuple[Any, Any]:
+    """The ``DecisionContext`` and initial belief of one grid and its tables."""
+    from manipcli.tactile.belief import BeliefParams, initial_belief
+    from manipcli.tactile.decision import DecisionContext
+    from manipcli.tactile.episode import grid_observation_params
+    from manipcli.tactile.grid import GridSpec
+    from manipcli.tactile.likelihood import READING_FLOOR, ObservationParams
+    from manipcli.tactile.observation_space import cached_build
+    from manipcli.tactile.table import ObservationTable
+
+    model, hand, wrts = common["model"], common["hand"], common["wrts"]
+    tables = {name: ObservationTable.load(path) for name, path in table_paths.items()}
+    grid = GridSpec(tuple(grid_doc["n"]), tuple(grid_doc["step"]), float(grid_doc["period"]))
+    belief0 = initial_belief(grid, (0.0, 0.0, 0.0), sigma)
+    vertices = np.asarray(model.mesh().vertices)
+    radius = float(np.linalg.norm(vertices[:, :2], axis=1).max())
+    base = float(vertices[:, 2].min())  # the object rests on the table
+    observation = grid_observation_params(
+        grid,
+        radius,
+        ObservationParams(sensor_finger=sensor_fingers(hand), floor_z=base + READING_FLOOR),
+    )
+    params = BeliefParams(observation)
+    space = cached_build(
+        Path(next(iter(table_paths.values()))).parent,
+        tables,
+        belief0,
+        sigma=sigma,
+        observation=params.observation,
+    )
+    ctx = DecisionContext(
+        wrts=wrts,
+        tables=tables,
+        sdf=common["sdf"],
+        params=params,
+        goal_region=common["goal_region"],
+        delta=float(p["delta"]),
+        max_actions=int(p["max_actions"]),
+        costs={name: float(w.cost) for name, w in wrts.items()},
+        space=space,
+    )
+    return ctx, belief0
+
+
 def _setup(p: dict[str, Any]) -> dict[str, Any]:
-    """Model, hand, WRTs, tables and decision context of a payload (cached per process)."""
+    """Model, hand, WRTs, tables and decision context(s) of a payload (cached per process)."""
     import json
 
     key = json.dumps({k: p[k] for k in sorted(p) if k not in ("snapshots",)}, sort_keys=True)
@@ -128,13 +197,8 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
         return _CACHE[key]
     from manipcli.grasps.database import GoalRegion
     from manipcli.objects.model import load_model
-    from manipcli.tactile.belief import BeliefParams, initial_belief
-    from manipcli.tactile.decision import DecisionContext
-    from manipcli.tactile.episode import grid_observation_params
-    from manipcli.tactile.grid import GridSpec
-    from manipcli.tactile.likelihood import READING_FLOOR, ObservationParams, sdf_sampler
-    from manipcli.tactile.observation_space import cached_build
-    from manipcli.tactile.table import ObservationTable
+    from manipcli.tactile.likelihood import sdf_sampler
+    from manipcli.tactile.precompute import touch_field
     from manipcli.tactile.wrt import load_wrts
 
     model = load_model(Path(p["object_root"]), name=p["object"])
@@ -142,45 +206,26 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
     hand = hand_cls(hand_cls.Config.model_validate(p["hand_config"]))
     strategy_cls = plugins.class_for("strategies", p["strategy"], p["strategy_target"])
     strategy = strategy_cls(strategy_cls.Config.model_validate(p["strategy_config"]))
-    wrts = {w.name: w for w in load_wrts(p["wrt_file"]).wrts}
-    tables = {name: ObservationTable.load(path) for name, path in p["tables"].items()}
-    g = p["grid"]
-    grid = GridSpec(tuple(g["n"]), tuple(g["step"]), float(g["period"]))
-    belief0 = initial_belief(grid, (0.0, 0.0, 0.0), tuple(p["sigma"]))
-    radius = float(np.linalg.norm(np.asarray(model.mesh().vertices)[:, :2], axis=1).max())
-    base = float(np.asarray(model.mesh().vertices)[:, 2].min())  # resting on the table
-    observation = grid_observation_params(
-        grid,
-        radius,
-        ObservationParams(sensor_finger=sensor_fingers(hand), floor_z=base + READING_FLOOR),
-    )
-    params = BeliefParams(observation)
-    goal_region = GoalRegion(**p["goal_region"])
-    sdf = sdf_sampler(model.sdf())
-    space = cached_build(
-        Path(next(iter(p["tables"].values()))).parent,
-        tables,
-        belief0,
-        sigma=tuple(p["sigma"]),
-        observation=params.observation,
-    )
-    ctx = DecisionContext(
-        wrts=wrts,
-        tables=tables,
-        sdf=sdf,
-        params=params,
-        goal_region=goal_region,
-        delta=float(p["delta"]),
-        max_actions=int(p["max_actions"]),
-        costs={name: float(w.cost) for name, w in wrts.items()},
-        space=space,
-    )
+    common = {
+        "model": model,
+        "hand": hand,
+        "wrts": {w.name: w for w in load_wrts(p["wrt_file"]).wrts},
+        "goal_region": GoalRegion(**p["goal_region"]),
+        "sdf": sdf_sampler(touch_field(model)),
+    }
+    ctx, belief0 = _context(p, p["grid"], p["tables"], tuple(p["sigma"]), common)
+    fine = None
+    r = p.get("refine")
+    if r:
+        fine_ctx, fine0 = _context(p, r["grid"], r["tables"], tuple(r["sigma"]), common)
+        fine = {"ctx": fine_ctx, "grid": fine0.grid, "mass": float(r["mass"])}
     out = {
         "model": model,
         "hand": hand,
         "strategy": strategy,
         "ctx": ctx,
         "belief0": belief0,
+        "fine": fine,
         "sim": SimConfig.model_validate(p["sim"]),
     }
     _CACHE[key] = out
@@ -374,6 +419,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
     the caller to write on its own channel; it is not part of the trial record.
     """
     from manipcli.sim.world import World
+    from manipcli.tactile.belief import concentration, regrid
     from manipcli.tactile.episode import run_episode
     from manipcli.tactile.grid import compose
     from manipcli.tactile.viz import belief_scene
@@ -422,8 +468,22 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
                     )
                 )
 
+        fine = s["fine"]
+
+        def refine(belief: Any) -> Any:
+            if fine is None or concentration(belief, fine["grid"]) < fine["mass"]:
+                return None
+            return regrid(belief, fine["grid"], belief.map_pose()), fine["ctx"]
+
         episode, belief = run_episode(
-            s["strategy"], belief0, ctx, execute, grasp, reachable=reachable, on_belief=snapshot
+            s["strategy"],
+            belief0,
+            ctx,
+            execute,
+            grasp,
+            reachable=reachable,
+            on_belief=snapshot,
+            refine=refine,
         )
         judged = episode.grasp_result
         sim_seconds = world.time
@@ -447,6 +507,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
         "grasp_error": [float(v) for v in judged["error"]],
         "lift_rise": round(judged["rise"], 5),
         "unreachable_goal_skips": episode.infeasible_goal_skips,
+        "refined_after": episode.refined_after,
         "steps": [st.to_dict() for st in episode.steps],
         "sim_seconds": round(sim_seconds, 4),
         "wall_seconds": round(time.perf_counter() - wall, 4),

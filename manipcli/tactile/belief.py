@@ -21,6 +21,7 @@ from manipcli.tactile.grid import (
     LOW_UNCERTAINTY,
     GridSpec,
     compose,
+    relative,
     wrap_theta,
 )
 from manipcli.tactile.likelihood import ObservationParams, _evaluate
@@ -31,7 +32,9 @@ __all__ = [
     "LOW_UNCERTAINTY",
     "Belief",
     "BeliefParams",
+    "concentration",
     "initial_belief",
+    "regrid",
     "risk",
     "update",
 ]
@@ -148,6 +151,54 @@ def initial_belief(
     ]
     p = mass[0][:, None, None] * mass[1][None, :, None] * mass[2][None, None, :]
     return Belief(grid, np.asarray(origin, dtype=float), p / p.sum())
+
+
+def _half_extent(grid: GridSpec) -> np.ndarray:
+    """(3,) how far the cells of ``grid`` reach from its centre (m, m, rad; θ inf if it
+    wraps: every angle is on it)."""
+    out = np.array([0.5 * grid.n[a] * grid.step[a] for a in range(3)])
+    if grid.theta_wraps:
+        out[2] = np.inf
+    return out
+
+
+def concentration(belief: Belief, grid: GridSpec) -> float:
+    """The mass of ``belief`` whose cells lie wholly inside ``grid`` centred on its MAP.
+
+    What ``regrid`` onto that grid keeps: 1 means nothing would be lost. A cell counts
+    when its whole extent (its centre ± half a step) is inside the grid's.
+    """
+    g = belief.grid
+    off = relative(belief.map_pose(), belief.cell_poses())  # (nx, ny, nθ, 3)
+    reach = _half_extent(grid) - 0.5 * np.asarray(g.step, dtype=float)
+    inside = np.ones(g.shape, dtype=bool)
+    for a in (0, 1):
+        inside &= np.abs(off[..., a]) <= reach[a] + 1e-12
+    if np.isfinite(reach[2]) and g.theta_period > 0:
+        inside &= np.abs(wrap_theta(off[..., 2], g.theta_period)) <= reach[2] + 1e-12
+    return float(belief.p[inside].sum())
+
+
+def regrid(belief: Belief, grid: GridSpec, origin: Sequence[float] | np.ndarray) -> Belief:
+    """``belief`` resampled onto ``grid`` centred on the world pose ``origin``.
+
+    The belief stands for a density that is uniform inside each of its cells; each cell
+    of the new grid takes that density at its centre (the cell of ``belief`` its centre
+    falls in), so a fine grid splits a coarse cell's mass evenly among the fine cells it
+    holds. Mass of ``belief`` beyond ``grid`` is lost (``concentration`` says how much);
+    the rest is renormalised. Both grids must share the object's symmetry period.
+    """
+    if abs(grid.theta_period - belief.grid.theta_period) > 1e-9:
+        raise ValueError("regrid needs grids of the same symmetry period")
+    origin = np.asarray(origin, dtype=float).reshape(3)
+    off = relative(belief.origin, compose(origin, grid.centres()))
+    idx, inside = belief.grid.nearest_index(off)
+    p = belief.p[idx[..., 0], idx[..., 1], idx[..., 2]] * inside
+    # the new cells all have the same volume: their mass is ∝ the density at the centre
+    total = float(p.sum())
+    if not total > 0:
+        raise ValueError("the belief has no mass on the new grid")
+    return Belief(grid, origin, p / total)
 
 
 @dataclass(frozen=True)

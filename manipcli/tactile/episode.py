@@ -90,6 +90,7 @@ class Episode:
     grasp_pose: np.ndarray | None = None
     grasp_result: Any = None
     infeasible_goal_skips: int = 0
+    refined_after: int | None = None  # the step after which the belief moved to a finer grid
 
     @property
     def actions(self) -> int:
@@ -135,6 +136,7 @@ def run_episode(
     *,
     reachable: Callable[[WRT, np.ndarray], bool] | None = None,
     on_belief: Callable[[int, Belief], None] | None = None,
+    refine: Callable[[Belief], tuple[Belief, DecisionContext] | None] | None = None,
 ) -> tuple[Episode, Belief]:
     """Run one episode from ``belief``; (what happened, the final belief).
 
@@ -143,7 +145,11 @@ def run_episode(
     and returns whatever the caller judges (kept in ``Episode.grasp_result``).
     ``reachable(wrt, T_world_obj_est)``: whether the hand can run the WRT there (default:
     always). ``on_belief(step, belief)`` sees the initial belief (step 0) and the belief
-    after every step.
+    after every step. ``refine(belief)``, asked after every update until it answers,
+    returns a finer belief and the context of its grid (tables on its steps) or None:
+    the episode then goes on with both (the paper's suggested adaptive grid, section 5.1;
+    ``manipcli.sim.tactile_trial`` moves a concentrated belief onto the low-uncertainty
+    grid).
     """
     episode = Episode()
     history: list[str] = []
@@ -210,6 +216,13 @@ def run_episode(
             entropy_after=belief.entropy(),
             update_ms=update_ms,
         )
+        if refine is not None and episode.refined_after is None:
+            finer = refine(belief)
+            if finer is not None:
+                belief, ctx = finer
+                episode.refined_after = step.index
+                step.risk_after = risk(belief, ctx.goal_region)
+                step.entropy_after = belief.entropy()
         episode.steps.append(step)
         if on_belief is not None:
             on_belief(step.index, belief)

@@ -7,7 +7,8 @@ against the object placed at every offset of the grid.
 
 Geometry only, no pybullet: the hand is a cloud of surface points
 (``hand.surface_points`` at the WRT's preshape, ``hand.forward_kinematics``); the object
-is its signed distance field (``ObjectModel.sdf()``, negative inside). At each path sample
+is the distance field of the shape the hand touches (``touch_field``: the model's convex
+parts, ``ObjectModel.contact_sdf()``, negative inside). At each path sample
 the points are moved into the frame of the object at each offset and the field is read:
 
 - penetration depth = max(-sdf) over the points (0 when clear), accumulated along the
@@ -52,6 +53,14 @@ from manipcli.tactile.table import ObservationTable, is_current, table_input_has
 from manipcli.tactile.transition import _one_blas_thread
 from manipcli.tactile.wrt import WRT, interpolate_path, open_joints
 from manipcli.transforms import inv
+
+
+def touch_field(model: Any) -> Any:
+    """The distance field of the shape a hand touching ``model``'s simulated body feels:
+    ``ObjectModel.contact_sdf`` (its convex parts), or ``sdf()`` for a model without one.
+    The tables and the belief update both score contacts against it."""
+    contact = getattr(model, "contact_sdf", None)
+    return contact() if contact is not None else model.sdf()
 
 
 class _Field:
@@ -376,7 +385,7 @@ def compute_table(
     )
     if input_hash is None:
         input_hash = table_input_hash(model, hand, wrt, grid, params)
-    field = _field_of(model.sdf())
+    field = _field_of(touch_field(model))
     names = list(hand.joint_names)
     q_pre = open_joints(hand, wrt.preshape)
     prep = _prepare_hand(hand, q_pre, point_spacing)

@@ -202,6 +202,7 @@ def table_input_hash(
     doc = {
         "schema_version": SCHEMA_VERSION,
         "object": model.input_hash,
+        "field": "contact",  # scored against the convex parts (precompute.touch_field)
         "symmetry": model.symmetry,
         "hand": hand_fingerprint(hand, float(params.get("point_spacing", 0.008))),
         "wrt": wrt.to_dict(),
