@@ -131,6 +131,10 @@ class RecordGraspConfig(Section):
         0.35, gt=0, description="Antipodal sampling: friction coefficient of the contact cones."
     )
     goal_tolerance: GoalToleranceConfig = GoalToleranceConfig()
+    error_set_cells: str = Field(
+        "9x9x9",
+        description="--goal-region map: errors tried per axis, NXxNYxNT (θ: 1 for C∞).",
+    )
 
 
 class WRTConfig(Section):

@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 
 import numpy as np
 import pytest
 
-from manipcli.grasps.tolerance import estimate_offset, measure_tolerance
+from manipcli.errors import BadInput
+from manipcli.grasps.database import (
+    GoalRegion,
+    Grasp,
+    GraspDatabase,
+    load_database,
+    save_database,
+)
+from manipcli.grasps.tolerance import (
+    estimate_offset,
+    measure_error_set,
+    measure_tolerance,
+    solo_extents,
+)
 from manipcli.transforms import T_planar
 
 
@@ -104,3 +119,72 @@ def test_only_the_coupled_axes_shrink():
     assert 0.03 - 0.04 / 6 / 8 <= t.box[0] < 0.03  # x keeps what it tolerates alone
     assert t.box[1] + 0.1 * t.box[2] < 0.012  # the corners hold
     assert t.box[1] > 0 and t.box[2] > 0
+
+
+def sheared_verifier(clearance=0.007, lever=0.05):
+    """Holds when the sideways error at the fingers stays inside the clearance: |y| plus
+    the yaw error times the fingers' distance from the centre (a box straddled by the
+    fingers: a set of errors that is no box), whatever x."""
+
+    def run(errors):
+        ok = [abs(e[1]) + lever * abs(e[2]) < clearance and abs(e[0]) < 0.03 for e in errors]
+        return [(g, None if g else "dropped") for g in ok]
+
+    return run
+
+
+def test_the_error_set_holds_what_the_box_cannot():
+    run = sheared_verifier()
+    t = measure_tolerance(run, math.pi)
+    s = measure_error_set(run, math.pi, solo_extents(t, math.pi))
+    region = dataclasses.replace(t.region, tolerated=s)
+    # the box is a compromise: its corners hold, so it is inside the set
+    for signs in itertools.product((1, -1), repeat=3):
+        e = (signs[0] * t.region.x, signs[1] * t.region.y, signs[2] * t.region.theta)
+        assert region.contains(*e)
+    # the set also holds a large sideways error at no yaw and a large yaw at no sideways
+    # error, which no box with those corners holds
+    assert region.contains(0.0, 0.006, 0.0) and not t.region.contains(0.0, 0.006, 0.0)
+    assert region.contains(0.0, 0.0, 0.1) and region.contains(0.02, 0.0, 0.0)
+    # and not what fails: both at once, or beyond the tried span
+    assert not region.contains(0.0, 0.006, 0.1)
+    assert not region.contains(0.0, 0.02, 0.0)
+    # inside/outside agree with the verifier on random errors (up to the grid's rounding)
+    rng = np.random.default_rng(3)
+    errors = [tuple(e) for e in rng.uniform([-0.03, -0.009, -0.15], [0.03, 0.009, 0.15], (400, 3))]
+    truth = np.array([r[0] for r in run(errors)])
+    got = np.array([region.contains(*e) for e in errors])
+    assert (truth == got).mean() > 0.85
+
+
+def test_an_error_set_round_trips_through_the_database(tmp_path):
+    run = sheared_verifier()
+    s = measure_error_set(run, math.pi, (0.03, 0.007, 0.14), n=(5, 7, 9))
+    region = GoalRegion(0.02, 0.002, 0.05, math.pi, tolerated=s)
+    back = GoalRegion.from_dict(region.to_dict())
+    assert back.tolerated.x == s.x and back.tolerated.theta == s.theta
+    np.testing.assert_array_equal(back.tolerated.ok, s.ok)
+    db = GraspDatabase(object="box", object_hash="h", grasps=[_grasp(region)])
+    save_database(db, tmp_path / "box.toml")
+    loaded = load_database(tmp_path / "box.toml").grasps[0].goal_region
+    np.testing.assert_array_equal(loaded.tolerated.ok, s.ok)
+    # a set whose bits do not fill its axes is refused with the file named
+    text = (tmp_path / "box.toml").read_text().replace(s.to_dict()["ok"], "ff")
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(BadInput, match="bad.toml|goal region"):
+        load_database(tmp_path / "bad.toml")
+
+
+def _grasp(region):
+    return Grasp(
+        name="g0",
+        hand="barrett",
+        T_obj_grasp=np.eye(4),
+        T_obj_pregrasp=np.eye(4),
+        postgrasp_lifts=np.zeros((1, 3)),
+        preshape={},
+        goal_region=region,
+        source="explicit",
+        verified=True,
+        verification={"lift": 0.15, "slip_mm": 0.0},
+    )

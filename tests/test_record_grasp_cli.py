@@ -9,6 +9,7 @@ import sys
 import time
 
 import jsonschema
+import numpy as np
 import pytest
 from cli_helpers import assert_bad_input
 from mcap.reader import make_reader
@@ -268,3 +269,34 @@ def test_preshape_bad_input(manip, tmp_path, peg):
     assert_bad_input(manip(*args, "--preshape", "spread=4"), "range")
     assert_bad_input(manip("record-grasp", peg, "--list", "--preshape", "spread=1"), "--list")
     assert not (tmp_path / "grasps").exists()
+
+
+def test_goal_region_map_makes_the_tolerated_errors_the_region(manip, tmp_path, peg):
+    from manipcli.grasps.database import load_database
+
+    top = "0 0 0.15 3.14159 0 0"
+    r = manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", top, "--verify", "--json")
+    assert r.returncode == 0 and r.json()["kept"], r
+    cells = ["--set", "record_grasp.error_set_cells=3x3x3"]
+    hand = ["--hand", "parallel-jaw"]
+    r = manip("record-grasp", peg, *hand, "--goal-region", "map", *cells, "--json")
+    assert r.returncode == 0, r
+    out = r.json()
+    share = out["measured"]["g0"]["tolerated_share"]
+    assert 0 < share < 1  # some tried errors held, the outermost did not
+    region = load_database(tmp_path / "grasps" / "peg.toml").for_hand("parallel-jaw")[0].goal_region
+    s = region.tolerated
+    assert s.ok.shape == (3, 3, 3) and s.ok.mean() == pytest.approx(share, abs=1e-3)
+    assert region.contains(0.0, 0.0, 0.0) and s.ok[1, 1, 1]
+    # each tried error's verdict is the run's: the trials of the grid are its last 27
+    trials = read_run(tmp_path / out["run"]).trials[-27:]
+    for t in trials:
+        e = t["error"]
+        axes = (s.x, s.y, s.theta)
+        i = [int(np.argmin(np.abs(np.asarray(a) - v))) for a, v in zip(axes, e, strict=True)]
+        assert s.ok[tuple(i)] == bool(t["kept"]), t
+    bad = ["--set", "record_grasp.error_set_cells=5x5"]
+    assert_bad_input(
+        manip("record-grasp", peg, "--hand", "parallel-jaw", "--goal-region", "map", *bad),
+        "error_set_cells",
+    )

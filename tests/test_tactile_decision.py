@@ -274,3 +274,30 @@ def test_the_space_kept_on_disk_is_the_one_built_and_follows_its_inputs(tmp_path
     assert np.array_equal(
         cached_build(tmp_path, ctx.tables, belief, sigma=sigma)["goal"].labels, built["goal"].labels
     )
+
+
+@pytest.mark.parametrize("order", [0, 1, 2])
+def test_fast_risk_matches_the_belief_risk_for_a_measured_set_of_errors(order):
+    import dataclasses
+
+    from manipcli.grasps.database import ErrorSet
+
+    ctx, belief = strategy_context(goal_region=(0.013, 0.022, 0.5), symmetry_order=order)
+    # a sheared set (sideways error plus yaw times a lever), no product of axes
+    xs, ys = np.linspace(-0.03, 0.03, 13), np.linspace(-0.02, 0.02, 9)
+    ts = np.linspace(-0.6, 0.6, 7) if order else np.zeros(1)
+    X, Y, T = np.meshgrid(xs, ys, ts, indexing="ij")
+    ok = np.abs(Y + 0.04 * T) < 0.012
+    region = dataclasses.replace(ctx.goal_region, tolerated=ErrorSet(xs, ys, ts, ok))
+    geometry = MapGeometry(belief.grid, belief.grid, region)
+    rng = np.random.default_rng(11)
+    box = MapGeometry(belief.grid, belief.grid, ctx.goal_region)
+    differs = 0
+    for _ in range(10):
+        p = rng.random(belief.grid.shape) ** 8
+        b = Belief(belief.grid, belief.origin, p / p.sum())
+        fast = geometry.risk(SparseBelief.from_belief(b, 0.0))
+        assert fast == pytest.approx(risk(b, region), abs=1e-12)
+        # the set is what is used: the box alone gives other risks
+        differs += abs(fast - box.risk(SparseBelief.from_belief(b, 0.0))) > 1e-6
+    assert differs >= 5

@@ -9,8 +9,8 @@ app = typer.Typer()
 GEOMETRY = ("forward_kinematics", "link_shapes", "surface_points", "closing_path", "sensors")
 
 
-def parse_grid(text: str) -> tuple[int, int, int]:
-    """``"31x31x25"`` → (31, 31, 25); ``BadInput`` otherwise."""
+def parse_grid(text: str, option: str = "--grid") -> tuple[int, int, int]:
+    """``"31x31x25"`` → (31, 31, 25); ``BadInput`` naming ``option`` otherwise."""
     from manipcli.errors import BadInput
 
     parts = text.lower().replace("×", "x").split("x")
@@ -20,7 +20,8 @@ def parse_grid(text: str) -> tuple[int, int, int]:
         n = ()
     if len(n) != 3 or min(n) < 1 or max(n) > 201:
         raise BadInput(
-            f"--grid '{text}' is not NXxNYxNT with 1..201 cells each", "write e.g. --grid 31x31x25"
+            f"{option} '{text}' is not NXxNYxNT with 1..201 cells each",
+            f"write e.g. {option} 31x31x25",
         )
     return n  # type: ignore[return-value]
 

@@ -89,8 +89,12 @@ def _parse_region(text: str):
     return v
 
 
-def _measure_region(inv: Invocation, model, hand_obj, g, period: float, first_index: int):
-    """The measured tolerance of grasp ``g`` (trial records numbered from ``first_index``)."""
+def _measure_region(
+    inv: Invocation, model, hand_obj, g, period: float, first_index: int, error_set: bool = False
+):
+    """The measured tolerance of grasp ``g`` (trial records numbered from ``first_index``);
+    ``error_set``: its region also holds the set of errors it tolerates, tried on a grid
+    (``tolerance.measure_error_set``) after the box search found how far it reaches."""
     from pydantic import BaseModel
 
     from manipcli.executors.run import run_trials
@@ -162,7 +166,18 @@ def _measure_region(inv: Invocation, model, hand_obj, g, period: float, first_in
             )
         return [(bool(r["kept"]), r.get("reason"), r.get("error_seen")) for r in results]
 
-    return measure_tolerance(run, period), written[0]
+    tolerance = measure_tolerance(run, period)
+    if error_set:
+        import dataclasses
+
+        from manipcli.cli.precompute_wrt import parse_grid
+        from manipcli.grasps.tolerance import measure_error_set, solo_extents
+
+        cells = parse_grid(inv.config.record_grasp.error_set_cells, "record_grasp.error_set_cells")
+        tolerated = measure_error_set(run, period, solo_extents(tolerance, period), n=cells)
+        region = dataclasses.replace(tolerance.region, tolerated=tolerated)
+        tolerance = dataclasses.replace(tolerance, region=region)
+    return tolerance, written[0]
 
 
 def _region_size(region, period: float) -> float:
@@ -231,6 +246,31 @@ def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
         # the most tolerant grasp goes first: it becomes the hand's goal grasp
         db.grasps = sorted(updated, key=lambda g: g.name != best.name)
         chosen = best.name
+    elif text.strip().lower() == "map":
+        from manipcli.cli.precompute_wrt import parse_grid
+
+        parse_grid(inv.config.record_grasp.error_set_cells, "record_grasp.error_set_cells")
+        g = goal_grasp(db, hand_obj.name, model.name)
+        tolerance, _ = _measure_region(inv, model, hand_obj, g, period, 0, error_set=True)
+        measured[g.name] = tolerance.summary()
+        ok = tolerance.region.tolerated.ok
+        if not ok.any():
+            from manipcli.errors import BadInput
+
+            raise BadInput(
+                f"the goal grasp {g.name} of '{model.name}' held at no tried pose error; "
+                "the database is unchanged",
+                f"measure the grasps with `manip record-grasp {model.name} --hand "
+                f"{hand_obj.name} --goal-region auto` first",
+            )
+        region = tolerance.region
+        if min(region.x, region.y, region.theta) <= 0:  # the box search found no box
+            region = dataclasses.replace(
+                region, x=g.goal_region.x, y=g.goal_region.y, theta=g.goal_region.theta
+            )
+        measured[g.name]["tolerated_share"] = round(float(ok.mean()), 4)
+        db.grasps = [dataclasses.replace(o, goal_region=region) if o is g else o for o in db.grasps]
+        chosen = g.name
     else:
         x, y, theta = _parse_region(text)
         if period > 0 and theta <= 0:
@@ -307,8 +347,9 @@ def record_grasp(
         None,
         "--goal-region",
         help="Goal regions: 'auto' measures the pose error each verified grasp of the hand "
-        "tolerates in pybullet and makes the most tolerant one the goal grasp; x,y,θ "
-        "half-widths (m, m, rad) set the goal grasp's region by hand.",
+        "tolerates in pybullet and makes the most tolerant one the goal grasp; 'map' also "
+        "tries the goal grasp on a grid of errors and makes the set it holds its region; "
+        "x,y,θ half-widths (m, m, rad) set the goal grasp's region by hand.",
     ),
 ) -> dict:
     from manipcli import library, plugins

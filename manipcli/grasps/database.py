@@ -27,6 +27,9 @@ File layout (TOML, ``schema_version = 1``)::
     y = 0.01
     theta = 0.15
     theta_period = 3.14159…
+    [grasp.goal_region.tolerated]  # optional, measured: the errors tried and which held
+    x = [-0.02, …]               # evenly spaced (m); y likewise; theta (rad), [0.0] for C∞
+    ok = "ff3c…"                 # hex of the bits of the (nx, ny, nθ) grid, C order
     [grasp.verification]         # only when verified: lift reached (m), slip in the hand (mm)
     lift = 0.149
     slip_mm = 0.4
@@ -54,19 +57,87 @@ from manipcli.transforms import xyz_rpy_from_T
 SCHEMA_VERSION = 1
 
 
+@dataclass(frozen=True, eq=False)  # an array inside: identity equality
+class ErrorSet:
+    """The planar errors a grasp was measured to tolerate: a grid of tried errors.
+
+    ``x``, ``y``, ``theta``: the evenly spaced values tried along each axis (m, m, rad;
+    ``theta`` is ``(0.0,)`` for a C∞ object); ``ok`` (nx, ny, nθ) bool: whether the grasp
+    held at that error. An error is inside when the nearest tried error held and it lies
+    within half a step of the tried span (``record-grasp --goal-region map``).
+    """
+
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+    theta: tuple[float, ...]
+    ok: np.ndarray
+
+    def __post_init__(self) -> None:
+        axes = [tuple(float(v) for v in a) for a in (self.x, self.y, self.theta)]
+        ok = np.asarray(self.ok, dtype=bool)
+        if ok.shape != tuple(len(a) for a in axes) or min(ok.shape) < 1:
+            raise ValueError(f"ok has shape {ok.shape}, the axes {[len(a) for a in axes]}")
+        for a in axes:
+            if len(a) > 1 and not np.allclose(np.diff(a), (a[-1] - a[0]) / (len(a) - 1)):
+                raise ValueError("the axes of an error set must be evenly spaced")
+        object.__setattr__(self, "x", axes[0])
+        object.__setattr__(self, "y", axes[1])
+        object.__setattr__(self, "theta", axes[2])
+        object.__setattr__(self, "ok", ok)
+
+    def contains(self, dx: Any, dy: Any, dtheta: Any) -> np.ndarray:
+        """(...) bool for errors (...) each; dθ already wrapped (ignored for C∞)."""
+        out = np.ones(np.broadcast(dx, dy, dtheta).shape, dtype=bool)
+        idx = []
+        for axis, v in zip((self.x, self.y, self.theta), (dx, dy, dtheta), strict=True):
+            v = np.broadcast_to(np.asarray(v, dtype=float), out.shape)
+            if len(axis) == 1:
+                idx.append(np.zeros(out.shape, dtype=np.int64))
+                if axis is not self.theta:
+                    out &= np.abs(v - axis[0]) <= 1e-12
+                continue
+            step = (axis[-1] - axis[0]) / (len(axis) - 1)
+            c = (v - axis[0]) / step
+            out &= (c >= -0.5) & (c <= len(axis) - 0.5)
+            idx.append(np.clip(np.rint(c), 0, len(axis) - 1).astype(np.int64))
+        return out & self.ok[idx[0], idx[1], idx[2]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """TOML-ready: the axes and ``ok`` as a hex string of its bits (C order)."""
+        return {
+            "x": list(self.x),
+            "y": list(self.y),
+            "theta": list(self.theta),
+            "ok": np.packbits(self.ok.reshape(-1)).tobytes().hex(),
+        }
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> ErrorSet:
+        shape = (len(doc["x"]), len(doc["y"]), len(doc["theta"]))
+        bits = np.unpackbits(np.frombuffer(bytes.fromhex(doc["ok"]), dtype=np.uint8))
+        n = int(np.prod(shape))
+        if len(bits) < n:
+            raise ValueError(f"ok holds {len(bits)} bits, the axes need {n}")
+        return cls(doc["x"], doc["y"], doc["theta"], bits[:n].astype(bool).reshape(shape))
+
+
 @dataclass(frozen=True)
 class GoalRegion:
     """Tolerances on the object's planar pose error (dx, dy, dθ) for a grasp to work.
 
     ``x``, ``y`` (m) and ``theta`` (rad) are half-widths. ``theta_period`` is the object's
     rotational symmetry about the vertical, 2π/order (2π for C1, π for C2); 0 means C∞,
-    so any yaw error is inside.
+    so any yaw error is inside. ``tolerated``: when measured (``ErrorSet``), the region
+    is that set of errors instead of the box (whose half-widths then bound it, for
+    display): a grasp's tolerated errors are seldom a box (a sideways error and a yaw
+    error add up at the fingers).
     """
 
     x: float
     y: float
     theta: float
     theta_period: float
+    tolerated: ErrorSet | None = None
 
     def contains(self, dx: Any, dy: Any, dtheta: Any) -> Any:
         """Whether an error (dx, dy, dθ) is inside: a bool, or a bool array for arrays.
@@ -75,14 +146,43 @@ class GoalRegion:
         exactly on target.
         """
         dx, dy, dtheta = np.asarray(dx, float), np.asarray(dy, float), np.asarray(dtheta, float)
-        inside = (np.abs(dx) <= self.x) & (np.abs(dy) <= self.y)
+        wrapped = dtheta
         if self.theta_period > 0:
             p = self.theta_period
             wrapped = (dtheta + 0.5 * p) % p - 0.5 * p
-            inside &= np.abs(wrapped) <= self.theta
+        if self.tolerated is not None:
+            t = wrapped if self.theta_period > 0 else np.zeros_like(dtheta)
+            inside = self.tolerated.contains(dx, dy, t) & np.isfinite(dtheta)
         else:
-            inside &= np.isfinite(dtheta)
+            inside = (np.abs(dx) <= self.x) & (np.abs(dy) <= self.y)
+            if self.theta_period > 0:
+                inside &= np.abs(wrapped) <= self.theta
+            else:
+                inside &= np.isfinite(dtheta)
         return bool(inside) if inside.ndim == 0 else inside
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON/TOML-ready; ``tolerated`` only when measured."""
+        out: dict[str, Any] = {
+            "x": float(self.x),
+            "y": float(self.y),
+            "theta": float(self.theta),
+            "theta_period": float(self.theta_period),
+        }
+        if self.tolerated is not None:
+            out["tolerated"] = self.tolerated.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> GoalRegion:
+        t = doc.get("tolerated")
+        return cls(
+            x=float(doc["x"]),
+            y=float(doc["y"]),
+            theta=float(doc["theta"]),
+            theta_period=float(doc["theta_period"]),
+            tolerated=None if t is None else ErrorSet.from_dict(t),
+        )
 
 
 @dataclass
@@ -171,12 +271,21 @@ def _check_pose(rows: list[list[float]]) -> list[list[float]]:
     return rows
 
 
+class _ErrorSetRecord(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    x: list[float] = Field(min_length=1)
+    y: list[float] = Field(min_length=1)
+    theta: list[float] = Field(min_length=1)
+    ok: str = Field(pattern=r"^[0-9a-f]*$")
+
+
 class _GoalRegionRecord(BaseModel):
     model_config = ConfigDict(extra="forbid")
     x: float = Field(gt=0, allow_inf_nan=False)
     y: float = Field(gt=0, allow_inf_nan=False)
     theta: float = Field(gt=0, allow_inf_nan=False)
     theta_period: float = Field(ge=0, le=2 * math.pi + 1e-9, allow_inf_nan=False)
+    tolerated: _ErrorSetRecord | None = None
 
 
 class _VerificationRecord(BaseModel):
@@ -230,12 +339,7 @@ def _to_record(g: Grasp) -> dict[str, Any]:
         "T_obj_pregrasp": np.asarray(g.T_obj_pregrasp, float).tolist(),
         "postgrasp_lifts": np.asarray(g.postgrasp_lifts, float).reshape(-1, 3).tolist(),
         "preshape": {str(k): float(v) for k, v in g.preshape.items()},
-        "goal_region": {
-            "x": float(g.goal_region.x),
-            "y": float(g.goal_region.y),
-            "theta": float(g.goal_region.theta),
-            "theta_period": float(g.goal_region.theta_period),
-        },
+        "goal_region": g.goal_region.to_dict(),
     }
     if g.verification is not None:  # TOML has no null: an unverified grasp omits the table
         out["verification"] = {k: float(v) for k, v in g.verification.items()}
@@ -250,7 +354,7 @@ def _from_record(r: _GraspRecord) -> Grasp:
         T_obj_pregrasp=np.asarray(r.T_obj_pregrasp, dtype=float),
         postgrasp_lifts=np.asarray(r.postgrasp_lifts, dtype=float).reshape(-1, 3),
         preshape=dict(r.preshape),
-        goal_region=GoalRegion(**r.goal_region.model_dump()),
+        goal_region=GoalRegion.from_dict(r.goal_region.model_dump(exclude_none=True)),
         source=r.source,
         verified=r.verified,
         verification=r.verification.model_dump() if r.verification is not None else None,
@@ -287,11 +391,11 @@ def database_from_dict(tree: dict[str, Any], origin: str = "grasp database") -> 
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise BadInput(f"{origin} has more than one grasp named '{dupes[0]}'", fix)
-    return GraspDatabase(
-        object=record.object,
-        object_hash=record.object_hash,
-        grasps=[_from_record(g) for g in record.grasp],
-    )
+    try:
+        grasps = [_from_record(g) for g in record.grasp]
+    except ValueError as exc:  # an error set whose bits do not fit its axes
+        raise BadInput(f"{origin} has a malformed goal region ({exc})", fix) from None
+    return GraspDatabase(object=record.object, object_hash=record.object_hash, grasps=grasps)
 
 
 def load_database(path: Path | str) -> GraspDatabase:

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from manipcli.grasps.database import GoalRegion
+from manipcli.grasps.database import ErrorSet, GoalRegion
 from manipcli.transforms import T_planar, inv
 
 #: largest half-widths tried (m, m, rad)
@@ -73,6 +73,20 @@ def estimate_offset(error: Sequence[float]) -> np.ndarray:
     return inv(T_planar(*error))
 
 
+def _seen_within(e: Sequence[float], result: Sequence[Any], theta_period: float, slack) -> bool:
+    """Whether the error a grasp met (``result[2]``, if reported) is no larger, per axis,
+    than the applied ``e`` plus ``slack`` (θ wrapped; ignored for C∞)."""
+    seen = result[2] if len(result) > 2 else None
+    if seen is None:
+        return True
+    d = [abs(float(seen[a])) for a in range(3)]
+    if theta_period > 0:
+        t = float(seen[2])
+        d[2] = abs((t + 0.5 * theta_period) % theta_period - 0.5 * theta_period)
+    axes = (0, 1) if theta_period == 0 else (0, 1, 2)
+    return all(d[a] <= abs(e[a]) + slack[a] + 1e-9 for a in axes)
+
+
 def measure_tolerance(
     run: Callable[[list[tuple[float, float, float]]], list[tuple[Any, ...]]],
     theta_period: float,
@@ -101,14 +115,8 @@ def measure_tolerance(
         out = []
         for e, r in zip(errors, results, strict=True):
             ok, why = bool(r[0]), r[1]
-            seen = r[2] if len(r) > 2 else None
-            if ok and seen is not None:
-                d = [abs(float(seen[a])) for a in range(3)]
-                if theta_period > 0:
-                    t = float(seen[2])
-                    d[2] = abs((t + 0.5 * theta_period) % theta_period - 0.5 * theta_period)
-                if any(d[a] > abs(e[a]) + slack[a] + 1e-9 for a in axes):
-                    ok, why = False, "error seen larger"
+            if ok and not _seen_within(e, r, theta_period, slack):
+                ok, why = False, "error seen larger"
             out.append((ok, why))
         return out
 
@@ -195,3 +203,54 @@ def measure_tolerance(
         theta_period=float(theta_period),
     )
     return Tolerance(region=region, box=(box[0], box[1], box[2]), tried=tried)
+
+
+def solo_extents(tolerance: Tolerance, theta_period: float) -> tuple[float, float, float]:
+    """Per axis, the largest error held with the other two at 0 (either sign), from the
+    axis sweeps of ``measure_tolerance``: how far the set of tolerated errors reaches."""
+    out = [0.0, 0.0, 0.0]
+    for e, ok, _ in tolerance.tried:
+        nonzero = [a for a in range(3) if abs(e[a]) > 0]
+        if ok and len(nonzero) == 1:
+            a = nonzero[0]
+            out[a] = max(out[a], abs(float(e[a])))
+    if theta_period == 0:
+        out[2] = 0.0
+    return out[0], out[1], out[2]
+
+
+def measure_error_set(
+    run: Callable[[list[tuple[float, float, float]]], list[tuple[Any, ...]]],
+    theta_period: float,
+    extents: Sequence[float],
+    *,
+    n: Sequence[int] = (9, 9, 9),
+    reach: float = 1.25,
+) -> ErrorSet:
+    """The set of errors a grasp tolerates, tried on a grid (``ErrorSet``).
+
+    The grid spans ±``reach`` times ``extents`` (the per-axis reach, ``solo_extents``)
+    with ``n`` errors per axis (θ: one, 0, for a C∞ object), every combination tried in
+    one batch of ``run``. An error counts as held as in ``measure_tolerance``: the grasp
+    held and the error it met is no larger than the one applied plus one grid step.
+    """
+    spans = []
+    for a in range(3):
+        if a == 2 and theta_period == 0:
+            spans.append(np.zeros(1))
+            continue
+        half = reach * float(extents[a])
+        if half <= 0:  # nothing held along the axis alone: one step of the sweep
+            half = MAX_HALF[a] / 6.0
+        if a == 2:
+            half = min(half, theta_period / 2)
+        spans.append(np.linspace(-half, half, int(n[a])))
+    steps = [float(s[1] - s[0]) if len(s) > 1 else 0.0 for s in spans]
+    errors = [tuple(float(v) for v in e) for e in itertools.product(*spans)]
+    results = run(errors)  # type: ignore[arg-type]
+    ok = np.zeros(len(errors), dtype=bool)
+    for i, (e, r) in enumerate(zip(errors, results, strict=True)):
+        ok[i] = bool(r[0]) and _seen_within(e, r, theta_period, steps)
+    return ErrorSet(
+        tuple(spans[0]), tuple(spans[1]), tuple(spans[2]), ok.reshape([len(s) for s in spans])
+    )

@@ -110,12 +110,7 @@ def trial_payload(
         "tables": {k: str(v) for k, v in tables.items()},
         "grid": _grid_payload(grid),
         "sigma": [float(s) for s in sigma],
-        "goal_region": {
-            "x": goal_region.x,
-            "y": goal_region.y,
-            "theta": goal_region.theta,
-            "theta_period": goal_region.theta_period,
-        },
+        "goal_region": goal_region.to_dict(),
         "delta": float(delta),
         "max_actions": int(max_actions),
         "sim": sim_config.model_dump(mode="json"),
@@ -210,7 +205,7 @@ def _setup(p: dict[str, Any]) -> dict[str, Any]:
         "model": model,
         "hand": hand,
         "wrts": {w.name: w for w in load_wrts(p["wrt_file"]).wrts},
-        "goal_region": GoalRegion(**p["goal_region"]),
+        "goal_region": GoalRegion.from_dict(p["goal_region"]),
         "sdf": sdf_sampler(touch_field(model)),
     }
     ctx, belief0 = _context(p, p["grid"], p["tables"], tuple(p["sigma"]), common)

@@ -284,6 +284,11 @@ def risk(belief: Belief, goal_region: Any) -> float:
     dy = ax[1][None, :] - ax[1][j]
     ex = c * dx + s * dy  # (nx, ny)
     ey = -s * dx + c * dy
+    tolerated = getattr(goal_region, "tolerated", None)
+    if tolerated is not None:  # a measured set of errors: not a product of axes
+        t = wrap_theta(dt, goal_region.theta_period) if goal_region.theta_period > 0 else 0 * dt
+        inside = tolerated.contains(ex[:, :, None], ey[:, :, None], t[None, None, :])
+        return max(0.0, 1.0 - float(belief.p[inside].sum()))
     inside_xy = (np.abs(ex) <= goal_region.x) & (np.abs(ey) <= goal_region.y)
     if goal_region.theta_period > 0:
         inside_t = np.abs(wrap_theta(dt, goal_region.theta_period)) <= goal_region.theta

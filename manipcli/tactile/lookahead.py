@@ -152,7 +152,17 @@ class MapGeometry:
         tt, _ = tg.nearest_index(np.stack([zt, zt, dt], axis=-1))
         self._tt = tt[..., 2].astype(np.int64).ravel()  # (nθ·nθ,)
         region = goal_region
-        if region is not None:
+        self._in_joint = None  # (nθ·H·W, nθ) for a measured set of errors
+        tolerated = getattr(region, "tolerated", None)
+        if tolerated is not None:
+            t = wrap_theta(dt, region.theta_period) if region.theta_period > 0 else 0 * dt
+            # [k_m, di, dj, k]: the x-y part of the offset depends on k_m, the θ part on
+            # (k_m, k); a set is no product of the two, so it is tabulated jointly
+            joint = tolerated.contains(ex[..., None], ey[..., None], t[:, None, None, :])
+            self._in_joint = joint.reshape(-1, nt)
+            self._in_xy = np.ones(ex.size, dtype=bool)
+            self._in_t = np.ones(dt.size, dtype=bool)
+        elif region is not None:
             self._in_xy = ((np.abs(ex) <= region.x) & (np.abs(ey) <= region.y)).ravel()
             if region.theta_period > 0:
                 self._in_t = (np.abs(wrap_theta(dt, region.theta_period)) <= region.theta).ravel()
@@ -179,6 +189,12 @@ class MapGeometry:
         """(m,) bool: whether ``sb``'s cells (or its cells ``idx``) are inside the goal box
         of the MAP cell at position ``at`` (where a successor of ``sb`` has its MAP)."""
         xy, t = self._gather_index(sb, idx, at)
+        return self._inside(sb, xy, t, idx)
+
+    def _inside(self, sb: SparseBelief, xy: np.ndarray, t: np.ndarray, idx=None) -> np.ndarray:
+        if self._in_joint is not None:
+            k = sb.k if idx is None else sb.k.take(idx)
+            return self._in_joint.reshape(-1).take(xy * self.grid.n[2] + k)
         return self._in_xy.take(xy) & self._in_t.take(t)
 
     def table_index(self, sb: SparseBelief) -> np.ndarray:
@@ -194,7 +210,7 @@ class MapGeometry:
         """ρ(b) of the goal WRT at ``sb``'s MAP pose (as ``belief.risk``, on the kept cells)."""
         if sb._risk is None:
             xy, t = self._gather_index(sb)
-            inside = self._in_xy.take(xy) & self._in_t.take(t)
+            inside = self._inside(sb, xy, t)
             sb._risk = max(0.0, 1.0 - float(sb.p[inside].sum()) / float(sb.p.sum()))
         return sb._risk
 
