@@ -176,17 +176,20 @@ def test_a_descending_grasp_follows_the_moving_object():
     assert plan is not None, info
     T_pre, T_g = plan.tuple.T_pregrasp, plan.tuple.T_grasp
     assert T_g[2, 2] < -0.9  # a top-down grasp was chosen
-    # the pregrasp sits where the object-fixed pregrasp is when traj_g starts
+    # the pregrasp sits upstream of the object's, by the lead grasp selection gave it
+    assert plan.tuple.lead > 0.2
+    assert np.allclose(T_pre[:2, 3] - T_g[:2, 3], -v * plan.tuple.lead, atol=0.01)
+    # and the hand comes down with the object (tests/test_conveyor_follow.py): relative
+    # to the moving object it stays near its straight descent
+    assert plan.follows
     d = plan.d_grasp
-    assert np.allclose(T_pre[:2, 3] - T_g[:2, 3], -v * d, atol=0.01)
-    # so relative to the moving object the hand stays near its straight descent
     worst = 0.0
     for t in np.linspace(0.0, d, 30):
         q, _ = plan.traj_g.sample(t)
         hand = arm.kinematics.fk(q)[:2, 3]
         target = T_g[:2, 3] + v * (t - d)  # the grasp point of the object at time t
         worst = max(worst, float(np.linalg.norm(hand - target)))
-    assert worst < 0.025  # a hand held still over the grasp point would be v·d ≈ 0.09 off
+    assert worst < 0.025  # a hand held still over the grasp point would be v·d ≈ 0.1 off
     # and a moving object is grasped across its motion when the database allows it
     assert info["grasp_counts"]["across"] >= 1
     assert abs(T_g[:2, 1] @ (v / np.linalg.norm(v))) <= 0.5

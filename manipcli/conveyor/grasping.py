@@ -57,6 +57,8 @@ class GraspTuple:
     q_pregrasp: np.ndarray
     q_grasp: np.ndarray
     q_postgrasp: np.ndarray
+    #: seconds of the object's motion the pregrasp was moved upstream by (``follow_pregrasp``)
+    lead: float = 0.0
 
 
 def predict_arrival(
@@ -228,14 +230,16 @@ def feasible_grasps(
             continue
         q_pre = ik(T_pre, q_wait)
         q_grasp = None if q_pre is None else ik(T_grasp, q_pre)
+        lead = 0.0
         if duration is not None and q_grasp is not None and descends(T_pre, T_grasp):
             T_still = T_pre
             for _ in range(2):  # the lead changes the motion's duration a little
-                T_f = follow_pregrasp(T_still, velocity, duration(q_pre, q_grasp))
+                d = duration(q_pre, q_grasp)
+                T_f = follow_pregrasp(T_still, velocity, d)
                 q_f = ik(T_f, q_pre)
                 if q_f is None:
                     break
-                T_pre, q_pre = T_f, q_f
+                T_pre, q_pre, lead = T_f, q_f, d
         if q_pre is None or q_grasp is None or np.max(np.abs(q_grasp - q_pre)) > 1.2:
             counts["ik"] += 1
             continue
@@ -251,7 +255,7 @@ def feasible_grasps(
         if post is None:
             counts["ik"] += 1
             continue
-        t = GraspTuple(g, turn, T_pre, T_grasp, post[0], q_pre, q_grasp, post[1])
+        t = GraspTuple(g, turn, T_pre, T_grasp, post[0], q_pre, q_grasp, post[1], lead)
         out.append(t)
         if prefer is not None and prefer(t):
             preferred.append(t)

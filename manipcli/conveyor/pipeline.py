@@ -26,6 +26,7 @@ import numpy as np
 
 from manipcli.conveyor import panda
 from manipcli.conveyor.collision import ArmCollision
+from manipcli.conveyor.follow import follow_grasp
 from manipcli.conveyor.grasping import (
     Arrival,
     GraspTuple,
@@ -106,6 +107,10 @@ class PickPlan:
     d_grasp: float  # from the pregrasp until the grasp pose
     path: np.ndarray  # (k, 7) shortcut pregrasp path
     info: dict[str, Any] = field(default_factory=dict)
+    #: traj_g moves with the object (``manipcli.conveyor.follow``): descent, hold while
+    #: the fingers close (``traj_g.time_at_waypoint(1)`` to ``(2)``), lift; otherwise
+    #: rest to rest (pregrasp, grasp, postgrasp), the hand held still at the grasp
+    follows: bool = False
 
 
 #: clearance (m) a motion to a pregrasp keeps from an object resting in its way
@@ -420,6 +425,12 @@ class ArmPlanner:
         traj_g = time_parameterize(
             np.array([chosen.q_pregrasp, chosen.q_grasp, chosen.q_postgrasp]), self.speed_scale
         )
+        follows = False
+        if arrival.t_pred is not None and chosen.lead > 0.0:
+            # a descent onto the moving object: come down with it, close moving with it
+            followed, info["follow"] = self.follow_grasp(chosen, arrival.velocity, traj_g)
+            if followed is not None:
+                traj_g, follows = followed, True
         info["timing_ms"] = 1e3 * (time.perf_counter() - t3)
         info["waypoints"] = len(path)
         info["goals"] = len(tuples)
@@ -431,8 +442,31 @@ class ArmPlanner:
             d_grasp=traj_g.time_at_waypoint(1),
             path=path,
             info=dict(result.info),
+            follows=follows,
         )
         return plan, info
+
+    def follow_grasp(
+        self, g: GraspTuple, velocity: np.ndarray, rest: TimedTrajectory
+    ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
+        """traj_g of tuple ``g`` moving with an object at ``velocity`` (2,), or None, and
+        how it was chosen or why not (``manipcli.conveyor.follow.follow_grasp``).
+        ``rest``: its rest-to-rest timing, whose lift duration is the first guess.
+        Collision-free by the grasp's own model (the one its IK answers were checked
+        with). Only for tuples whose pregrasp grasp selection moved upstream
+        (``GraspTuple.lead``: descending approaches)."""
+        return follow_grasp(
+            self.T_world_base,
+            g.q_pregrasp,
+            g.T_pregrasp,
+            g.T_grasp,
+            g.T_postgrasp[:3, 3] - g.T_grasp[:3, 3],
+            velocity,
+            g.lead,
+            rest.duration - rest.time_at_waypoint(1),
+            self.grasp_collision,
+            self.speed_scale,
+        )
 
     def _clear_threshold(self, resting: RestingObject, q_pregrasp: np.ndarray) -> float:
         """Least clearance from a resting object a motion to ``q_pregrasp`` must keep (m):

@@ -68,6 +68,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
 
     from manipcli.config import ConveyorConfig, SimConfig
     from manipcli.conveyor.camera import CameraModel
+    from manipcli.conveyor.follow import GRASP_HOLD
     from manipcli.conveyor.grasping import predict_arrival
     from manipcli.conveyor.layout import ConveyorLayout
     from manipcli.conveyor.perception import Perception
@@ -303,7 +304,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 attempt["feasible"] = bool(feasible)
                 rec["attempts"].append(attempt)
                 if feasible:
-                    chosen = (k, arrival, plan, t_now, track.id)
+                    chosen = (k, arrival, plan, t_now, track.id, info)
                     break
             if chosen is None:
                 # think again on the first frame captured after this round
@@ -318,7 +319,7 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
             rec["plan_found"] = plan_found
             return _finish(rec, world.time - t_spawn, world, body)
 
-        k, arrival, plan, t_now, track_id = chosen
+        k, arrival, plan, t_now, track_id, plan_info = chosen
         arm = scene.arms[k]
         ap = arm_planners[k]
         rec["arm"] = layout.arms[k].name
@@ -328,7 +329,10 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
             "d_pregrasp": plan.d_pregrasp,
             "d_grasp": plan.d_grasp,
             "waypoints": int(len(plan.path)),
+            "follows": plan.follows,
         }
+        if "follow" in plan_info:
+            rec["plan"]["follow"] = plan_info["follow"]
         # the arm waited while the pipeline thought (the camera kept running)
         while world.time < t_now:
             scene.step(1)
@@ -403,13 +407,21 @@ def _simulate_pick(trial: Trial) -> dict[str, Any]:
                 1e3 * math.hypot(T_obj[0, 3] - arrival.x, T_obj[1, 3] - arrival.y)
             ),
         }
-        _hold(scene, arm, q_grasp, until=world.time + 0.2)
-        # lift
-        t1 = world.time
-        while world.time - t1 < seg.duration - seg.time_at_waypoint(1):
-            q, qd = seg.sample(seg.time_at_waypoint(1) + world.time - t1)
-            arm.command(world, q, qd)
-            scene.step(1)
+        if plan.follows:
+            # the hand moves on with the object while the fingers close, then lifts
+            # (one motion: hold and lift are traj_g's second and third segments)
+            while world.time < t0 + seg.duration:
+                q, qd = seg.sample(world.time - t0)
+                arm.command(world, q, qd)
+                scene.step(1)
+        else:
+            _hold(scene, arm, q_grasp, until=world.time + GRASP_HOLD)
+            # lift
+            t1 = world.time
+            while world.time - t1 < seg.duration - seg.time_at_waypoint(1):
+                q, qd = seg.sample(seg.time_at_waypoint(1) + world.time - t1)
+                arm.command(world, q, qd)
+                scene.step(1)
         _hold(scene, arm, seg.waypoints[-1], until=world.time + 0.05)
         if not _held(world, arm, body, layout):
             rec["cause"] = "bounced" if _knocked(world, body, layout) else "missed_or_fumbled"
