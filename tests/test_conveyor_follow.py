@@ -42,10 +42,10 @@ def test_hand_path_starts_at_rest_and_ends_moving_with_the_object():
     for t in np.linspace(D, D + H, 5):
         assert np.allclose(x(t), G + v3 * (t - D), atol=1e-9)
         assert np.allclose(_derivative(x, t), v3, atol=1e-3)
-    # the lift ends at rest, lifted, the belt's motion taken out
+    # the lift ends at rest at the planned postgrasp (the grasp pose at D plus the lift)
     end = D + H + L
     assert np.allclose(_derivative(x, end + 0.01), 0.0, atol=1e-6)
-    assert np.allclose(x(end), G + v3 * (H + L / 2) + lift, atol=1e-9)
+    assert np.allclose(x(end), G + lift, atol=1e-9)
 
 
 def _far_arm():
@@ -122,10 +122,9 @@ def test_followed_grasp_stays_in_the_object_frame_within_the_arm_limits(yaw):
     # the hand's orientation is the grasp's all along
     R = panda.link_frames_batch(Q[::20], arm.T_world_base)[:, 7, :3, :3]
     assert np.max(np.abs(R - g.T_grasp[:3, :3])) < 1e-3
-    # and it ends lifted by the grasp's lift, at rest
+    # and it ends at rest at the tuple's postgrasp pose
     q_end, qd_end = traj.sample(traj.duration)
-    lifted = arm.kinematics.fk(q_end)[:3, 3] - G
-    assert lifted[2] == pytest.approx(g.T_postgrasp[2, 3] - G[2], abs=1e-3)
+    assert np.allclose(arm.kinematics.fk(q_end)[:3, 3], g.T_postgrasp[:3, 3], atol=1e-3)
     assert np.allclose(qd_end, 0.0, atol=1e-9)
 
 
@@ -163,6 +162,11 @@ def test_a_moving_descent_is_planned_to_follow_and_a_static_one_is_not():
     )
     plan, info = arm.plan_pick(moving, grasps, 1, layout.belt_height, np.random.default_rng(0))
     assert plan is not None and plan.follows and info["follow"]["D"] == plan.d_grasp
+    # the lift comes back to the tuple's postgrasp, from where the base joint turns the
+    # hand over the bin (the preference the tuple was chosen by)
+    q_end = plan.traj_g.waypoints[-1]
+    assert np.allclose(arm.kinematics.fk(q_end)[:3, 3], plan.tuple.T_postgrasp[:3, 3], atol=1e-3)
+    assert arm.base_turn_reaches_bin(q_end)
     static = predict_arrival(
         *site.workspace_centre[:2], 0.0, 0.0, 0.0, 0.0, site.workspace_centre, min_speed=0.1
     )

@@ -23,8 +23,10 @@ belt's motion to it in world space:
 - hold (``D ≤ τ ≤ D + H``): the hand stays at the object-fixed grasp pose, moving with
   the belt, while the fingers close (the paper's "closing while approaching" ends in a
   hand that keeps up with the object).
-- lift (``D + H ≤ τ ≤ D + H + L``): the postgrasp lift with a quintic progress, the belt's
-  velocity decaying to zero (smoothstep) over it.
+- lift (``D + H ≤ τ ≤ D + H + L``): to the planned postgrasp pose (the grasp pose at
+  t_pred plus the lift, the pose grasp selection solved and judged, e.g. for the base
+  turn to the bin), the belt's velocity decaying to zero (smoothstep) over it and a
+  quintic progress taking the hand from where that leaves it to the postgrasp.
 
 Where the hand waits: the blend starts the hand ``v·T_e/2`` downstream of the object's
 pregrasp, so the world pregrasp is the object's pregrasp at t_pred moved upstream by
@@ -61,7 +63,10 @@ KNOT_DT = 0.04
 #: the blend fraction β of the first motion tried (a shorter descent than most need)
 BETA_START = 0.35
 #: at most this many motions are solved (each rescaled from the last one's limits)
-MARCHES = 3
+MARCHES = 4
+#: the followed descent and lift take about this much longer than rest-to-rest ones
+#: (measured: descent 1.1–1.35 ×, lift back to the postgrasp 1.1–1.45 ×)
+STRETCH = (1.2, 1.3)
 #: how far the followed hand may stray from its Cartesian path between knots (m)
 MAX_DEVIATION = 0.001
 
@@ -109,7 +114,8 @@ def hand_positions(
     s = quintic(tau / D)
     descent = G + (1.0 - s) * (P - G) + v * (tau - D) + v * T_e * _still_to_go(tau / T_e)
     w = (tau - D - H) / L
-    after = G + v * H + v * L * (0.5 - _still_to_go(w)) + quintic(w) * lift
+    drift = v * H + v * L * (0.5 - _still_to_go(w))  # the belt's velocity decaying
+    after = G + drift + quintic(w) * (lift - v * (H + 0.5 * L))
     return np.where(tau <= D + H, descent, after)
 
 
@@ -173,6 +179,7 @@ def follow_grasp(
     valid: Callable[[np.ndarray], Any],
     speed_scale: float = 1.0,
     hold: float = GRASP_HOLD,
+    descent_guess: float | None = None,
 ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
     """The belt-following grasp motion (module docstring) as a ``TimedTrajectory`` of
     three segments (descent, hold, lift; ``time_at_waypoint(1)`` is the grasp, ``(2)``
@@ -183,10 +190,12 @@ def follow_grasp(
     ``T_pregrasp`` (4, 4): the world pregrasp where the arm waits (q_pregrasp there),
     moved upstream by ``lead`` seconds of ``velocity`` from the object's pregrasp at the
     grasp time; ``T_grasp`` (4, 4) the grasp pose there; ``lift`` (3,) world offset of
-    the postgrasp; ``lift_duration`` (s) a first guess of the lift's duration;
+    the postgrasp; ``lift_duration`` and ``descent_guess`` (s) first guesses of the lift's
+    and the descent's durations (``STRETCH`` × the rest-to-rest ones is close);
     ``valid``: a checker with ``batch(Q) -> (N,) bool`` (or a callable on one q).
 
-    The durations: a first motion with β = ``BETA_START``; the joints' largest ratio r
+    The durations: a first motion from the guesses (β = ``BETA_START`` without a descent
+    guess, and at least that); the joints' largest ratio r
     to their limits (acceleration-bound: the motion's accelerations go as 1/duration²)
     rescales the descent and the lift by √r (a little more), and the motion is solved
     again, at most ``MARCHES`` times, until it is within the limits.
@@ -201,6 +210,8 @@ def follow_grasp(
         return None, {"reason": "nothing to follow"}  # or an approach that turns the hand
     lift = np.asarray(lift, dtype=float)
     beta, L = BETA_START, float(lift_duration)
+    if descent_guess is not None:
+        beta = min(max(2.0 * (1.0 - c / float(descent_guess)), BETA_START), 1.0)
     for k in range(MARCHES):
         D = c / (1.0 - 0.5 * beta)
         T_e = beta * D

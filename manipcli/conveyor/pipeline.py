@@ -26,7 +26,7 @@ import numpy as np
 
 from manipcli.conveyor import panda
 from manipcli.conveyor.collision import ArmCollision
-from manipcli.conveyor.follow import follow_grasp
+from manipcli.conveyor.follow import STRETCH, follow_grasp
 from manipcli.conveyor.grasping import (
     Arrival,
     GraspTuple,
@@ -451,11 +451,12 @@ class ArmPlanner:
     ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
         """traj_g of tuple ``g`` moving with an object at ``velocity`` (2,), or None, and
         how it was chosen or why not (``manipcli.conveyor.follow.follow_grasp``).
-        ``rest``: its rest-to-rest timing, whose lift duration is the first guess.
+        ``rest``: its rest-to-rest timing, whose durations (× ``STRETCH``) are the first
+        guesses.
         Collision-free by the grasp's own model (the one its IK answers were checked
         with). Only for tuples whose pregrasp grasp selection moved upstream
         (``GraspTuple.lead``: descending approaches)."""
-        return follow_grasp(
+        traj, info = follow_grasp(
             self.T_world_base,
             g.q_pregrasp,
             g.T_pregrasp,
@@ -463,10 +464,20 @@ class ArmPlanner:
             g.T_postgrasp[:3, 3] - g.T_grasp[:3, 3],
             velocity,
             g.lead,
-            rest.duration - rest.time_at_waypoint(1),
+            STRETCH[1] * (rest.duration - rest.time_at_waypoint(1)),
             self.grasp_collision,
             self.speed_scale,
+            descent_guess=STRETCH[0] * rest.time_at_waypoint(1),
         )
+        # the lift ends at the tuple's postgrasp pose, but its joints came by another
+        # way: the place still needs the base turn to the bin the tuple was chosen for
+        if (
+            traj is not None
+            and self.base_turn_reaches_bin(g.q_postgrasp)
+            and not self.base_turn_reaches_bin(traj.waypoints[-1])
+        ):
+            return None, {**info, "reason": "no base turn to the bin"}
+        return traj, info
 
     def _clear_threshold(self, resting: RestingObject, q_pregrasp: np.ndarray) -> float:
         """Least clearance from a resting object a motion to ``q_pregrasp`` must keep (m):
