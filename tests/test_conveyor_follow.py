@@ -173,3 +173,33 @@ def test_a_moving_descent_is_planned_to_follow_and_a_static_one_is_not():
     plan, info = arm.plan_pick(static, grasps, 1, layout.belt_height, np.random.default_rng(0))
     assert plan is not None and not plan.follows and "follow" not in info
     assert plan.d_grasp == pytest.approx(plan.traj_g.time_at_waypoint(1))
+
+
+def test_a_descent_that_cannot_follow_is_a_last_resort():
+    """A top-down tuple whose pregrasp has no IK upstream keeps the object-fixed pregrasp
+    (its hand would come down on the object's upstream part): others go first."""
+    layout, site, arm = _far_arm()
+    grasps = load_database(REPO / "grasps" / "shoe.toml").for_hand("parallel-jaw")
+    arrival = predict_arrival(
+        0.9, 0.0, 0.0, V[0], V[1], 0.0, site.workspace_centre, direction=layout.direction
+    )
+    tuples, _ = arm.grasp_set(arrival, grasps, 1, layout.belt_height)
+    followed = [t for t in tuples if t.lead > 0.0]
+    assert followed
+    blocked = followed[0].T_grasp[:3, 3]
+    real = arm._ik_for_grasp
+
+    def ik(T, seed):
+        # no solution at a pregrasp moved upstream (+x here) of that grasp point
+        p = T[:3, 3]
+        if p[0] - blocked[0] > 0.05 and abs(p[1] - blocked[1]) < 0.01 and p[2] > blocked[2]:
+            return None
+        return real(T, seed)
+
+    arm._ik_for_grasp = ik
+    tuples, counts = arm.grasp_set(arrival, grasps, 1, layout.belt_height)
+    assert tuples
+    unfollowed = [t for t in tuples if t.lead == 0.0 and t.T_grasp[2, 2] < -0.9]
+    assert not unfollowed
+    # they were solved, and left out by the preference only
+    assert counts["feasible"] > counts["preferred"]

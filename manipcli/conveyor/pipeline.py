@@ -31,6 +31,7 @@ from manipcli.conveyor.grasping import (
     Arrival,
     GraspTuple,
     candidate_poses,
+    descends,
     feasible_grasps,
     head_on,
     symmetry_turns,
@@ -318,6 +319,11 @@ class ArmPlanner:
 
         def prefer(t: GraspTuple) -> bool:
             if first_across and not across(t.T_grasp):
+                return False
+            # a descent onto a moving object whose pregrasp could not be moved upstream
+            # (no IK there: the hand's yaw at a joint limit) comes down on the object's
+            # upstream part: a last resort
+            if moving and t.lead <= 0.0 and descends(t.T_pregrasp, t.T_grasp):
                 return False
             return self.base_turn_reaches_bin(t.q_postgrasp)
 
