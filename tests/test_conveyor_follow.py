@@ -203,3 +203,46 @@ def test_a_descent_that_cannot_follow_is_a_last_resort():
     assert not unfollowed
     # they were solved, and left out by the preference only
     assert counts["feasible"] > counts["preferred"]
+
+
+def test_past_its_deadline_grasp_selection_looks_on_for_a_preferred_tuple(monkeypatch):
+    """ARA*'s longer planning limit leaves grasp selection no time: it kept the first
+    tuple solved even when that was a last resort. Past the deadline it now goes on for
+    a preferred one, for PREFER_GRACE at most."""
+    import time
+
+    from manipcli.conveyor import grasping
+
+    layout, site, arm = _far_arm()
+    grasps = load_database(REPO / "grasps" / "candlestick.toml").for_hand("parallel-jaw")
+    arrival = predict_arrival(
+        0.9, 0.0, 0.3, V[0], V[1], 0.0, site.workspace_centre, direction=layout.direction
+    )
+    cands = grasping.candidate_poses(
+        grasps, arrival.T_world_obj(layout.belt_height), grasping.symmetry_turns(0)
+    )
+
+    def select(grace):
+        monkeypatch.setattr(grasping, "PREFER_GRACE", grace)
+        seen = []
+
+        def prefer(t):  # the second tuple solved is the preferred one
+            seen.append(t)
+            return len(seen) == 2
+
+        tuples, counts = grasping.feasible_grasps(
+            cands,
+            arrival.velocity,
+            arm._ik_for_grasp,
+            arm.q_wait,
+            arm.chase_angle,
+            6,
+            prefer=prefer,
+            deadline=time.perf_counter(),  # already past when the second is tried
+        )
+        return tuples, counts, seen
+
+    tuples, counts, seen = select(grace=60.0)
+    assert counts["preferred"] == 1 and tuples == [seen[1]] and counts["stopped"] == 1
+    tuples, counts, seen = select(grace=0.0)
+    assert len(seen) == 1 and tuples == seen and counts["preferred"] == 0

@@ -23,6 +23,11 @@ import numpy as np
 from manipcli.grasps.database import Grasp
 from manipcli.transforms import T_planar, rot_z
 
+#: how long (s) grasp selection may go on past its deadline for a preferred tuple when
+#: it has only others (ARA*'s longer planning limit leaves its grasp selection no time
+#: at all: it kept the first tuple solved, for the shoe a descent that could not follow)
+PREFER_GRACE = 0.15
+
 
 @dataclass(frozen=True)
 class Arrival:
@@ -204,7 +209,8 @@ def feasible_grasps(
     otherwise the first ``max_tuples`` feasible ones. ``counts["preferred"]`` says how many.
 
     ``deadline`` (``time.perf_counter()`` seconds): once passed, no further candidate is
-    solved if a tuple has been found (the belt does not wait; ``counts["stopped"]``).
+    solved if a tuple has been found (the belt does not wait; ``counts["stopped"]``);
+    with ``prefer``, if a preferred one has been found, or ``PREFER_GRACE`` later.
     """
     import time
 
@@ -216,7 +222,14 @@ def feasible_grasps(
             max_tuples if prefer is None else 2 * max_tuples
         ):
             break
-        if deadline is not None and out and time.perf_counter() > deadline:
+        # with a preference, only once a preferred tuple is found, or a grace later
+        now = time.perf_counter()
+        if (
+            deadline is not None
+            and out
+            and now > deadline
+            and (prefer is None or preferred or now > deadline + PREFER_GRACE)
+        ):
             counts["stopped"] = 1
             break
         if is_chase(T_pre, T_grasp, velocity, chase_angle):
