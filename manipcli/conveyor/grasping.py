@@ -23,6 +23,11 @@ import numpy as np
 from manipcli.grasps.database import Grasp
 from manipcli.transforms import T_planar, rot_z
 
+#: how long (s) grasp selection may go on past its deadline for a preferred tuple when
+#: it has only others (ARA*'s longer planning limit leaves its grasp selection no time
+#: at all: it kept the first tuple solved, for the shoe a descent that could not follow)
+PREFER_GRACE = 0.15
+
 
 @dataclass(frozen=True)
 class Arrival:
@@ -57,6 +62,8 @@ class GraspTuple:
     q_pregrasp: np.ndarray
     q_grasp: np.ndarray
     q_postgrasp: np.ndarray
+    #: seconds of the object's motion the pregrasp was moved upstream by (``follow_pregrasp``)
+    lead: float = 0.0
 
 
 def predict_arrival(
@@ -202,7 +209,8 @@ def feasible_grasps(
     otherwise the first ``max_tuples`` feasible ones. ``counts["preferred"]`` says how many.
 
     ``deadline`` (``time.perf_counter()`` seconds): once passed, no further candidate is
-    solved if a tuple has been found (the belt does not wait; ``counts["stopped"]``).
+    solved if a tuple has been found (the belt does not wait; ``counts["stopped"]``);
+    with ``prefer``, if a preferred one has been found, or ``PREFER_GRACE`` later.
     """
     import time
 
@@ -214,7 +222,14 @@ def feasible_grasps(
             max_tuples if prefer is None else 2 * max_tuples
         ):
             break
-        if deadline is not None and out and time.perf_counter() > deadline:
+        # with a preference, only once a preferred tuple is found, or a grace later
+        now = time.perf_counter()
+        if (
+            deadline is not None
+            and out
+            and now > deadline
+            and (prefer is None or preferred or now > deadline + PREFER_GRACE)
+        ):
             counts["stopped"] = 1
             break
         if is_chase(T_pre, T_grasp, velocity, chase_angle):
@@ -228,14 +243,16 @@ def feasible_grasps(
             continue
         q_pre = ik(T_pre, q_wait)
         q_grasp = None if q_pre is None else ik(T_grasp, q_pre)
+        lead = 0.0
         if duration is not None and q_grasp is not None and descends(T_pre, T_grasp):
             T_still = T_pre
             for _ in range(2):  # the lead changes the motion's duration a little
-                T_f = follow_pregrasp(T_still, velocity, duration(q_pre, q_grasp))
+                d = duration(q_pre, q_grasp)
+                T_f = follow_pregrasp(T_still, velocity, d)
                 q_f = ik(T_f, q_pre)
                 if q_f is None:
                     break
-                T_pre, q_pre = T_f, q_f
+                T_pre, q_pre, lead = T_f, q_f, d
         if q_pre is None or q_grasp is None or np.max(np.abs(q_grasp - q_pre)) > 1.2:
             counts["ik"] += 1
             continue
@@ -251,7 +268,7 @@ def feasible_grasps(
         if post is None:
             counts["ik"] += 1
             continue
-        t = GraspTuple(g, turn, T_pre, T_grasp, post[0], q_pre, q_grasp, post[1])
+        t = GraspTuple(g, turn, T_pre, T_grasp, post[0], q_pre, q_grasp, post[1], lead)
         out.append(t)
         if prefer is not None and prefer(t):
             preferred.append(t)

@@ -26,10 +26,12 @@ import numpy as np
 
 from manipcli.conveyor import panda
 from manipcli.conveyor.collision import ArmCollision
+from manipcli.conveyor.follow import STRETCH, follow_grasp
 from manipcli.conveyor.grasping import (
     Arrival,
     GraspTuple,
     candidate_poses,
+    descends,
     feasible_grasps,
     head_on,
     symmetry_turns,
@@ -106,6 +108,10 @@ class PickPlan:
     d_grasp: float  # from the pregrasp until the grasp pose
     path: np.ndarray  # (k, 7) shortcut pregrasp path
     info: dict[str, Any] = field(default_factory=dict)
+    #: traj_g moves with the object (``manipcli.conveyor.follow``): descent, hold while
+    #: the fingers close (``traj_g.time_at_waypoint(1)`` to ``(2)``), lift; otherwise
+    #: rest to rest (pregrasp, grasp, postgrasp), the hand held still at the grasp
+    follows: bool = False
 
 
 #: clearance (m) a motion to a pregrasp keeps from an object resting in its way
@@ -314,6 +320,11 @@ class ArmPlanner:
         def prefer(t: GraspTuple) -> bool:
             if first_across and not across(t.T_grasp):
                 return False
+            # a descent onto a moving object whose pregrasp could not be moved upstream
+            # (no IK there: the hand's yaw at a joint limit) comes down on the object's
+            # upstream part: a last resort
+            if moving and t.lead <= 0.0 and descends(t.T_pregrasp, t.T_grasp):
+                return False
             return self.base_turn_reaches_bin(t.q_postgrasp)
 
         tuples, counts = feasible_grasps(
@@ -420,6 +431,12 @@ class ArmPlanner:
         traj_g = time_parameterize(
             np.array([chosen.q_pregrasp, chosen.q_grasp, chosen.q_postgrasp]), self.speed_scale
         )
+        follows = False
+        if arrival.t_pred is not None and chosen.lead > 0.0:
+            # a descent onto the moving object: come down with it, close moving with it
+            followed, info["follow"] = self.follow_grasp(chosen, arrival.velocity, traj_g)
+            if followed is not None:
+                traj_g, follows = followed, True
         info["timing_ms"] = 1e3 * (time.perf_counter() - t3)
         info["waypoints"] = len(path)
         info["goals"] = len(tuples)
@@ -431,8 +448,42 @@ class ArmPlanner:
             d_grasp=traj_g.time_at_waypoint(1),
             path=path,
             info=dict(result.info),
+            follows=follows,
         )
         return plan, info
+
+    def follow_grasp(
+        self, g: GraspTuple, velocity: np.ndarray, rest: TimedTrajectory
+    ) -> tuple[TimedTrajectory | None, dict[str, Any]]:
+        """traj_g of tuple ``g`` moving with an object at ``velocity`` (2,), or None, and
+        how it was chosen or why not (``manipcli.conveyor.follow.follow_grasp``).
+        ``rest``: its rest-to-rest timing, whose durations (× ``STRETCH``) are the first
+        guesses.
+        Collision-free by the grasp's own model (the one its IK answers were checked
+        with). Only for tuples whose pregrasp grasp selection moved upstream
+        (``GraspTuple.lead``: descending approaches)."""
+        traj, info = follow_grasp(
+            self.T_world_base,
+            g.q_pregrasp,
+            g.T_pregrasp,
+            g.T_grasp,
+            g.T_postgrasp[:3, 3] - g.T_grasp[:3, 3],
+            velocity,
+            g.lead,
+            STRETCH[1] * (rest.duration - rest.time_at_waypoint(1)),
+            self.grasp_collision,
+            self.speed_scale,
+            descent_guess=STRETCH[0] * rest.time_at_waypoint(1),
+        )
+        # the lift ends at the tuple's postgrasp pose, but its joints came by another
+        # way: the place still needs the base turn to the bin the tuple was chosen for
+        if (
+            traj is not None
+            and self.base_turn_reaches_bin(g.q_postgrasp)
+            and not self.base_turn_reaches_bin(traj.waypoints[-1])
+        ):
+            return None, {**info, "reason": "no base turn to the bin"}
+        return traj, info
 
     def _clear_threshold(self, resting: RestingObject, q_pregrasp: np.ndarray) -> float:
         """Least clearance from a resting object a motion to ``q_pregrasp`` must keep (m):
