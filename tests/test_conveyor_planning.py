@@ -340,6 +340,7 @@ def test_the_place_path_comes_from_the_place_planner():
         drop_point=site.drop_point,
         place_obstacles=layout.arm_place_obstacles(site),
         place_planner=place,
+        place_time_limit=10.0,  # which planner is asked is the point, not its speed under load
     )
     q_post = np.array([1.6043, -1.2979, -1.7221, -1.9908, -0.0076, 2.2281, -0.9653])
     attached = np.array([0.0, 0.0, 0.045, 0.04])
