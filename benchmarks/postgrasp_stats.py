@@ -48,9 +48,12 @@ def _predictor():
 
     X, Z = _grasps(1000)
     sensing = SensingModel(**_sensing_kwargs()).fit(X, Z)
-    recs = syn.task_records(500, np.random.default_rng(1))
-    task = TaskModel(n_optimise=300).fit(
-        np.array([r["eps"] for r in recs]), np.array([r["success"] for r in recs])
+    recs = syn.task_records(500, np.random.default_rng(1), hidden=True)
+    # φ(ε; z), the default of `manip fit-task`: a φ grid per grasp on top of Eq. 6
+    task = TaskModel(n_optimise=300, condition="readings").fit(
+        np.array([r["eps"] for r in recs]),
+        np.array([r["success"] for r in recs]),
+        np.array([r["z"] for r in recs]),
     )
     return ActionPredictor(sensing, task), Z
 
@@ -68,7 +71,7 @@ def fit_sensing() -> float:
 
 @figure("action_posterior", "ms")
 def action_posterior() -> float:
-    """Milliseconds per grasp for the posterior and P(a_p=1|z) over all 81x90 actions, best action included (target 10 ms)."""  # noqa: E501
+    """Milliseconds per grasp for the posterior and P(a_p=1|z) over all 81x90 actions with φ(ε; z), best action included (target 10 ms)."""  # noqa: E501
     predictor, Z = _predictor()
     predictor.predict(Z[0])  # warm
     n = 50

@@ -322,6 +322,12 @@ class FitConfig(Section):
     task_gp_optimise: int = Field(
         600, ge=10, description="Trials used to fit the hyperparameters of the φ(ε) GP."
     )
+    task_condition: Literal["readings", "none"] = Field(
+        "readings",
+        description="What φ depends on besides ε = p - x: 'readings' the grasp's sensor "
+        "readings z, φ(ε; z) (success depends on the grasp, not only on ε: "
+        "docs/post-grasp.md); 'none' the paper's φ(ε).",
+    )
     gp_max_train: int = Field(1500, ge=10, description="At most this many points per GP solve.")
     variance_floor: float = Field(
         0.01, gt=0, description="σ² floor as a fraction of a sensor's mean squared residual."

@@ -314,3 +314,84 @@ def test_heavy_tailed_readings_get_a_student_t_that_covers_as_claimed():
     assert np.isinf(gauss.nu_) and np.array_equal(gauss.shape_, np.eye(3))
     # the heavy-tailed model explains held-out readings better than the Gaussian
     assert t.log_likelihood(Zt, Xt).mean() > gauss.log_likelihood(Zt, Xt).mean() + 0.05
+
+
+# -- φ conditioned on the readings ---------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hidden_task():
+    """Perturbed trials whose success depends on a grasp quality only the readings reveal,
+    and φ fitted with and without the readings."""
+    rng = np.random.default_rng(21)
+    recs = syn.task_records(700, rng, hidden=True)
+    eps = np.array([r["eps"] for r in recs])
+    y = np.array([r["success"] for r in recs])
+    z = np.array([r["z"] for r in recs])
+    plain = TaskModel(n_optimise=300, random_state=3).fit(eps, y)
+    cond = TaskModel(n_optimise=300, condition="readings", random_state=3).fit(eps, y, z)
+    return plain, cond
+
+
+def test_conditioned_phi_grid_matches_predict_and_the_direct_sum(sensing, hidden_task):
+    model, _, Zt = sensing
+    cond = hidden_task[1]
+    ap = ActionPredictor(model, cond)
+    z = Zt[0]
+    grid = ap.phi_grid_for(z)
+    direct = cond.predict(ap.eps_grid.reshape(-1, 2), z).reshape(grid.shape)
+    np.testing.assert_allclose(grid, direct, atol=1e-12)
+    # φ(ε; z) really depends on z: two grasps' grids differ
+    assert np.abs(ap.phi_grid_for(Zt[1]) - grid).max() > 0.05
+    # P(a_p | z) = Σ_x P(x|z) φ(p - x; z), across the wrap too
+    prob = ap.action_probabilities(z)
+    mass = model.posterior(z).ravel()
+    dr = model.r_grid_[1] - model.r_grid_[0]
+    dt = model.theta_grid_[1] - model.theta_grid_[0]
+    for i, j in [(30, 0), (10, 59), (40, 57), (31, 30)]:
+        p = np.array([[model.r_grid_[i], model.theta_grid_[j]]])
+        eps = difference(np.repeat(p, len(ap.grid_p), 0), ap.grid_p)
+        on_grid = np.all(np.abs(eps) <= [(ap.half[0] + 0.5) * dr, (ap.half[1] + 0.5) * dt], axis=1)
+        total = np.sum(cond.predict(eps, z) * on_grid * mass)
+        assert prob[i, j] == pytest.approx(total, abs=1e-9)
+
+
+def test_phi_conditioned_on_the_readings_tells_good_grasps_from_bad(sensing, hidden_task):
+    # The paper's φ(ε) averages the grasp quality out: every grasp gets about the same
+    # prediction, right on average, useless for choosing which grasps to abort. φ(ε; z)
+    # learns from the same perturbed trials what the readings say about the quality, and
+    # its predictions for the best action stay calibrated.
+    out = {}
+    for name, task_model in zip(("plain", "readings"), hidden_task, strict=True):
+        ap = ActionPredictor(sensing[0], task_model)
+        rng = np.random.default_rng(23)
+        recs = syn.task_records(400, rng, policy="predicted", predictor=ap, hidden=True)
+        p = np.array([r["predicted"] for r in recs])
+        y = np.array([r["success"] for r in recs])
+        order = np.argsort(p, kind="stable")
+        top, bottom = order[len(p) // 2 :], order[: len(p) // 2]
+        out[name] = {
+            "ece": cal.expected_calibration_error(p, y, n_bins=5),
+            "brier": float(np.mean((p - y) ** 2)),
+            "gap": float(y[top].mean() - y[bottom].mean()),
+            "bias": float(p.mean() - y.mean()),
+        }
+    ours = out["readings"]
+    assert ours["ece"] < 0.1 and abs(ours["bias"]) < 0.07
+    assert ours["brier"] < 0.75 * out["plain"]["brier"]
+    assert ours["gap"] > 0.3 > out["plain"]["gap"]
+
+
+def test_conditioned_task_model_round_trip_and_bad_input(hidden_task, tmp_path):
+    cond = hidden_task[1]
+    save_task(cond, tmp_path / "t", input_hash="0" * 64)
+    back, meta = load_task(tmp_path / "t")
+    assert back.conditioned and meta["hyperparameters"]["condition"] == "readings"
+    eps = np.array([[0.0, 0.0], [0.004, -0.1]])
+    z = np.array([[0.7, 0.5, 0.6], [0.9, 0.4, 0.3]])
+    np.testing.assert_allclose(back.predict(eps, z), cond.predict(eps, z), atol=1e-12)
+    assert back.phi_at_zero() == pytest.approx(cond.phi_at_zero(), abs=1e-12)
+    with pytest.raises(ValueError, match="pass z"):
+        cond.predict(eps)
+    with pytest.raises(ValueError, match="needs z"):
+        TaskModel(condition="readings").fit(np.zeros((10, 2)), np.ones(10))

@@ -13,7 +13,9 @@ app = typer.Typer()
     app,
     "fit-task",
     help="Fit a task's requirements φ(ε) = P(success | ε), ε = p - x, from `manip collect task "
-    "--policy perturb` runs by GP regression of the Bernoulli parameter, and report the GP's "
+    "--policy perturb` runs by GP regression of the Bernoulli parameter (by default "
+    "conditioned on the grasp's sensor readings too, φ(ε; z): fit.task_condition), and "
+    "report the GP's "
     "average predictive standard deviation against the number of trials (the paper's "
     "stopping criterion). Saves a versioned model folder.",
 )
@@ -41,7 +43,7 @@ def fit_task(
     loaded, input_hash, _ = read_collect_runs(
         inv, runs, "collect-task", "give the run files of `manip collect task --policy perturb`"
     )
-    eps, y, seen, total = [], [], set(), 0
+    eps, y, zs, seen, total = [], [], [], set(), 0
     for _, run in loaded:
         for rec in run.trials:
             total += 1
@@ -52,6 +54,7 @@ def fit_task(
                 continue  # nothing held: no outcome to learn from
             eps.append(rec["eps"])
             y.append(bool(rec["success"]))
+            zs.append(rec.get("z"))
     if not eps and task not in seen:
         raise BadInput(
             f"the runs hold no trials of task '{task}' (tasks found: "
@@ -68,15 +71,30 @@ def fit_task(
     y = np.asarray(y, dtype=bool)
     if eps.ndim != 2 or eps.shape[1] != 2 or not np.all(np.isfinite(eps)):
         raise BadInput("task trials must have eps = [dr, dtheta]", "check the runs")
+    z = None
+    if cfg.task_condition == "readings":
+        lengths = {len(v) if isinstance(v, list) else -1 for v in zs}
+        if len(lengths) != 1 or lengths == {-1} or lengths == {0}:
+            raise BadInput(
+                "the task trials do not all record the same sensor readings z, which "
+                "fit.task_condition = 'readings' needs",
+                "fit runs of one hand, or set fit.task_condition to 'none'",
+            )
+        z = np.asarray(zs, dtype=float)
+        if not np.all(np.isfinite(z)):
+            raise BadInput("task trials have non-finite readings z", "check the runs")
 
     started = time.perf_counter()
     model = TaskModel(
-        n_optimise=cfg.task_gp_optimise, max_train=cfg.gp_max_train, random_state=inv.seed
-    ).fit(eps, y)
+        n_optimise=cfg.task_gp_optimise,
+        max_train=cfg.gp_max_train,
+        condition=cfg.task_condition,
+        random_state=inv.seed,
+    ).fit(eps, y, z)
     fit_seconds = time.perf_counter() - started
     k = cfg.std_curve_points
     counts = sorted({int(round(v)) for v in np.geomspace(min(20, len(y)), len(y), k)})
-    curve = model.std_versus_trials(eps, y, counts)
+    curve = model.std_versus_trials(eps, y, counts, z)
     for i, point in enumerate(curve):
         inv.writer.trial(i, {"task": task, **point})
 
@@ -87,6 +105,7 @@ def fit_task(
         "success_rate": float(y.mean()),
         "extent": model.extent_.tolist(),
         "mean_std": model.mean_std_,
+        "condition": model.condition,
         "std_curve": curve,
         "fit_seconds": round(fit_seconds, 3),
     }
@@ -102,7 +121,7 @@ def fit_task(
         table.add_row(str(point["trials"]), f"{point['mean_std']:.4f}", f"{point['mean_phi']:.3f}")
     inv.show(table)
     inv.show(
-        f"success rate {y.mean():.2f}, φ(0) = {float(model.predict(np.zeros((1, 2)))[0]):.2f}, "
+        f"success rate {y.mean():.2f}, φ(0) = {model.phi_at_zero():.2f}, "
         f"box ±{model.extent_[0] * 1000:.1f} mm × ±{model.extent_[1]:.3f} rad; model {out_path}"
     )
     return {
@@ -111,7 +130,8 @@ def fit_task(
         "input_hash": input_hash,
         "trials": int(len(y)),
         "success_rate": round(float(y.mean()), 6),
-        "phi_at_zero": round(float(model.predict(np.zeros((1, 2)))[0]), 6),
+        "phi_at_zero": round(model.phi_at_zero(), 6),
+        "condition": model.condition,
         "extent": [round(float(e), 6) for e in model.extent_],
         "mean_std": round(model.mean_std_, 6),
         "std_curve": curve,

@@ -13,6 +13,12 @@ with p written near x (``state.difference``, as the collected data are), they me
 mirrored in ε_r: two FFT convolutions per grasp. The best action is the p of highest
 P(a_p = 1 | z); the caller aborts below a threshold of its choosing
 (``ActionChoice.abort`` uses the predictor's).
+
+A task model conditioned on the readings (``TaskModel(condition="readings")``, manip's
+default) has φ(ε; z): the same convolution with φ sampled on the ε grid for this grasp's z,
+Σ_x P(x|z) φ(p - x; z). Its GP kernel factorises over ε and z, so the ε half of the
+kernel matrix is computed once and a grasp costs one matrix-vector product and two more
+FFTs.
 """
 
 from __future__ import annotations
@@ -55,7 +61,17 @@ class ActionPredictor:
         j = np.arange(-self.half[1], self.half[1] + 1) * dt
         ii, jj = np.meshgrid(i, j, indexing="ij")
         self.eps_grid = np.stack([ii, jj], axis=-1)  # (2I+1, 2J+1, 2)
-        self.phi_grid = task.predict(self.eps_grid.reshape(-1, 2)).reshape(ii.shape)
+        self._conditioned = bool(getattr(task, "conditioned", False))
+        if self._conditioned:
+            if task.n_readings_ != sensing.n_sensors_:
+                raise ValueError(
+                    f"the task model takes {task.n_readings_} readings, the sensing model "
+                    f"{sensing.n_sensors_}"
+                )
+            self._prepare_conditioned(task)
+            self.phi_grid = self._phi_for(task.std_z_).mean(0)  # a typical grasp's φ
+        else:
+            self.phi_grid = task.predict(self.eps_grid.reshape(-1, 2)).reshape(ii.shape)
         rr, tt = np.meshgrid(s.r_grid_, s.theta_grid_, indexing="ij")
         self.grid_p = np.stack([rr.ravel(), tt.ravel()], axis=1)
         self._mobius = s.topology == "mobius"
@@ -65,6 +81,43 @@ class ActionPredictor:
         self._fshape = tuple(scipy.fft.next_fast_len(n, real=True) for n in full)
         self._phi_f = scipy.fft.rfft2(self.phi_grid, self._fshape)
         self._phi_mirror_f = scipy.fft.rfft2(self.phi_grid[::-1], self._fshape)
+
+    def _prepare_conditioned(self, task) -> None:
+        """The ε factor of φ(ε; z)'s kernel on the ε grid, once: (G, n) with G the grid's
+        points, n the GP's training points; and the box mask."""
+        gp = task.gp_
+        eps = self.eps_grid.reshape(-1, 2)
+        A = (eps - gp.feat_mean[:2]) / gp.feat_scale[:2] / gp.length_scale[:2]
+        B = gp.X[:, :2] / gp.length_scale[:2]
+        d2 = (A**2).sum(1)[:, None] + (B**2).sum(1)[None, :] - 2 * A @ B.T
+        k = gp.constant * np.exp(-0.5 * np.maximum(d2, 0.0))
+        # far points give subnormal floats, which make the product per grasp 20x slower
+        # (12 ms against 0.6 ms measured); below 1e-100 they change nothing
+        k[k < 1e-100] = 0.0
+        self._k_eps = k
+        self._z_train = gp.X[:, 2:] / gp.length_scale[2:]
+        self._z_shift = gp.feat_mean[2:]
+        self._z_div = gp.feat_scale[2:] * gp.length_scale[2:]
+        self._inside = task.inside(eps)
+        self._gp = gp
+
+    def _phi_for(self, Z: np.ndarray) -> np.ndarray:
+        """φ(ε; z) on the ε grid for readings Z (k, S) → (k, 2I+1, 2J+1); the same as
+        ``task.predict(eps_grid, z)`` (``test_conditioned_phi_grid_matches_predict``)."""
+        Z = np.atleast_2d(np.asarray(Z, dtype=float))
+        a = (Z - self._z_shift) / self._z_div
+        d2 = (a**2).sum(1)[:, None] + (self._z_train**2).sum(1)[None, :] - 2 * a @ self._z_train.T
+        w = np.exp(-0.5 * np.maximum(d2, 0.0)) * self._gp.alpha  # (k, n)
+        w[np.abs(w) < 1e-100] = 0.0  # no subnormals (see _prepare_conditioned)
+        phi = (w @ self._k_eps.T) * self._gp.y_std + self._gp.y_mean  # (k, G)
+        phi = np.where(self._inside, np.clip(phi, 0.0, 1.0), 0.0)
+        return phi.reshape(len(Z), *self.eps_grid.shape[:2])
+
+    def phi_grid_for(self, z: np.ndarray) -> np.ndarray:
+        """φ on the ε grid (2I+1, 2J+1) for this grasp's readings z (S,)."""
+        if not self._conditioned:
+            return self.phi_grid
+        return self._phi_for(np.asarray(z, dtype=float)[None])[0]
 
     @classmethod
     def load(
@@ -79,29 +132,39 @@ class ActionPredictor:
 
     def action_probabilities(self, z: np.ndarray) -> np.ndarray:
         """P(a_p = 1 | z) on the posterior grid: z (S,) → (nr, nθ) float."""
-        return self.convolve(self.sensing.posterior(np.asarray(z, dtype=float)))
+        z = np.asarray(z, dtype=float)
+        mass = self.sensing.posterior(z)
+        if not self._conditioned:
+            return self.convolve(mass)
+        return self.convolve(mass, self.phi_grid_for(z))
 
-    def convolve(self, mass: np.ndarray) -> np.ndarray:
+    def convolve(self, mass: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
         """Σ_x φ(ε(p, x)) mass(x) for cell masses (nr, nθ) → (nr, nθ), ε = p - x.
 
         ε(p, x) is ``state.difference`` (the data's convention): x as it is, p written near
         it. Without a wrap between them that is Σ_ε φ(ε) mass(p - ε), a convolution. Across
         the wrap of a Möbius strip, p written near x is (-p_r, p_θ ± π), so the wrapped part
         of the posterior (mirrored in r) meets φ mirrored in ε_r: a second convolution.
+        ``phi``: φ on the ε grid (default: the predictor's ``phi_grid``).
         """
         ni, nj = self.half
         nr, nt = mass.shape
         fft = scipy.fft
+        if phi is None:
+            phi_f, phi_mirror_f = self._phi_f, self._phi_mirror_f
+        else:
+            phi_f = fft.rfft2(phi, self._fshape)
+            phi_mirror_f = fft.rfft2(phi[::-1], self._fshape) if nj and self._mobius else None
         if nj == 0 or not self._mobius:
             cols = [mass[:, -nj:], mass, mass[:, :nj]] if nj else [mass]
-            spec = fft.rfft2(np.concatenate(cols, axis=1), self._fshape) * self._phi_f
+            spec = fft.rfft2(np.concatenate(cols, axis=1), self._fshape) * phi_f
         else:
             # crossing the θ wrap negates r: on the symmetric r grid an index flip
             head, tail = mass[:, :nj], mass[:, -nj:]
             inner = np.concatenate([0 * tail, mass, 0 * head], axis=1)
             outer = np.concatenate([tail[::-1], 0 * mass, head[::-1]], axis=1)
-            spec = fft.rfft2(inner, self._fshape) * self._phi_f
-            spec += fft.rfft2(outer, self._fshape) * self._phi_mirror_f
+            spec = fft.rfft2(inner, self._fshape) * phi_f
+            spec += fft.rfft2(outer, self._fshape) * phi_mirror_f
         full = fft.irfft2(spec, self._fshape)
         # the r axis was not padded: the "valid" part starts I rows in (zero mass outside)
         out = full[ni : ni + nr, 2 * nj : 2 * nj + nt]

@@ -114,6 +114,7 @@ def fit_gp(
     max_train: int = 1500,
     length_scale: float = 1.0,
     length_bounds: tuple[float, float] = (1e-2, 1e2),
+    noise_bounds: tuple[float, float] = (1e-6, 1e1),
     restarts: int = 0,
 ) -> GaussianProcess:
     """Fit a GP regression of y (n,) on features F (n, d).
@@ -122,6 +123,7 @@ def fit_gp(
     points (seeded by ``rng``); then the exact solve on at most ``max_train`` points.
     ``length_bounds`` bound the length scales in units of each feature's std; ``restarts``
     more optimisations from seeded random starts guard against a poor local optimum.
+    ``noise_bounds`` bound the white-noise level (standardised targets).
     """
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
@@ -141,7 +143,7 @@ def fit_gp(
     opt = pick[: min(n, n_optimise)]
     kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(
         np.full(d, length_scale), length_bounds
-    ) + WhiteKernel(0.1, (1e-6, 1e1))
+    ) + WhiteKernel(max(0.1, noise_bounds[0]), noise_bounds)
     gpr = GaussianProcessRegressor(
         kernel,
         optimizer=_lbfgs,

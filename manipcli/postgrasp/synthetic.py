@@ -24,6 +24,7 @@ CLUSTERS = (
     (0.20, -0.010, -0.75, 0.003, 0.15),
 )
 FINGER_ANGLES = (0.0, 2 * math.pi / 3, 4 * math.pi / 3)
+QUALITY_CENTRE, QUALITY_WIDTH = 0.6, 0.06  # rad: grasp_quality's logistic in z_0
 TASK_WIDTH = (0.006, 0.15)  # (m, rad): φ(ε) = 0.95 exp(-½ |ε / width|²)
 
 
@@ -62,6 +63,15 @@ def task_phi(eps: np.ndarray) -> np.ndarray:
     return 0.95 * np.exp(-0.5 * (e**2).sum(-1))
 
 
+def grasp_quality(z: np.ndarray) -> np.ndarray:
+    """A grasp quality in (0, 1) that the readings reveal: a logistic function of sensor
+    0's reading (a grasp that closes finger 0 further holds better), the way the
+    simulated tasks succeed for some grasps far more often than for others at the same
+    ε = p - x. (n, 3) → (n,)."""
+    z0 = np.asarray(z, dtype=float)[:, 0]
+    return 1.0 / (1.0 + np.exp(-(z0 - QUALITY_CENTRE) / QUALITY_WIDTH))
+
+
 def grasp_records(n: int, rng: np.random.Generator, held: float = 0.8) -> list[dict]:
     """Records of a "collect-grasps" run: a fraction ``held`` holds one marker."""
     x = sample_states(n, rng)
@@ -86,8 +96,11 @@ def task_records(
     perturb: tuple[float, float] = (0.015, 0.4),
     policy: str = "perturb",
     predictor=None,
+    hidden: bool = False,
 ) -> list[dict]:
-    """Records of a "collect-task" run: p = x + ε, ε uniform in ±perturb, success ~ φ(ε).
+    """Records of a "collect-task" run: p = x + ε, ε uniform in ±perturb, success ~ φ(ε)
+    (``hidden``: φ(ε) · ``grasp_quality``, success depends on the grasp through more than
+    ε).
 
     With ``policy="predicted"`` the action is the ``predictor``'s best one
     (an ``ActionPredictor``), and its probability is recorded.
@@ -105,7 +118,10 @@ def task_records(
             p = choice.p
             predicted = float(choice.probability)
         eps = difference(p[None], x[i][None], "mobius")[0]
-        success = bool(rng.random() < task_phi(eps[None])[0])
+        prob = task_phi(eps[None])[0]
+        if hidden:
+            prob *= grasp_quality(z[i][None])[0]
+        success = bool(rng.random() < prob)
         out.append(
             {
                 "task": task,

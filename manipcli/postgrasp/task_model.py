@@ -9,6 +9,16 @@ hyperparameters of the full fit.
 
 Outside the sampled box φ is taken to be 0, the paper's premise in choosing the box
 ("large enough where we expect failure for anything outside of that range").
+
+``condition="readings"`` (the default of `manip fit-task`, a deviation from the paper): φ(ε; z) =
+P(a_p = 1 | ε, z), one GP over (ε, z) with z the grasp's sensor readings. The paper's φ(ε)
+assumes that success depends on the grasp only through ε = p - x; in the simulation it
+does not (executing the true state, ε ≈ 0, succeeds for some grasps nearly always and for
+others almost never, and the finger encoders tell them apart), so a φ averaged over all
+grasps caps every prediction at that average's φ(0) while the grasps the sensors single
+out succeed far more often (docs/post-grasp.md, *Calibration*). Because ε is drawn
+independently of the grasp, the perturbed trials identify P(success | ε, z) directly;
+``condition="none"`` is the paper's φ(ε).
 """
 
 from __future__ import annotations
@@ -18,6 +28,15 @@ import scipy.linalg
 from sklearn.base import BaseEstimator
 
 from manipcli.postgrasp.gp import GaussianProcess, fit_gp
+
+CONDITIONS = ("none", "readings")
+#: fewest training readings over which the predictive std and φ(0) of a model conditioned
+#: on the readings are averaged (seeded subsample, stored with the model)
+STD_READINGS = 12
+#: a conditioned φ's white noise is at least this (standardised outcomes): binary outcomes
+#: are noisy, and in five dimensions the marginal likelihood otherwise interpolates them
+#: (seen: noise 1e-6, length scales of a few mm on insert)
+CONDITIONED_NOISE_FLOOR = 0.1
 
 
 class TaskModel(BaseEstimator):
@@ -29,11 +48,16 @@ class TaskModel(BaseEstimator):
     max_train : at most this many trials for the final solve
     std_grid : points per axis of the grid over the box that averages the predictive std
     restarts : extra hyperparameter optimisations from seeded random starts
+    condition : "readings" | "none": φ(ε; z) over (ε, the sensor readings z), or the
+        paper's φ(ε) (module docstring)
     random_state : seed of the subsamples
 
     Attributes
     ----------
-    gp_ : GaussianProcess on ε (standardised inside)
+    gp_ : GaussianProcess on ε, or on (ε, z) when conditioned (standardised inside)
+    n_readings_ : int, S (0: not conditioned)
+    std_z_ : (k, S) float, the training readings that average std and φ(0) ((0, 0) if not
+        conditioned)
     extent_ : (2,) float, the half-widths (Δr, Δθ) of the perturbation box
     mean_std_ : float, the average predictive std of φ over the box
     n_trials_ : int
@@ -46,43 +70,99 @@ class TaskModel(BaseEstimator):
         max_train: int = 1500,
         std_grid: int = 21,
         restarts: int = 2,
+        condition: str = "none",
         random_state: int = 0,
     ):
         self.n_optimise = n_optimise
         self.max_train = max_train
         self.std_grid = std_grid
         self.restarts = restarts
+        self.condition = condition
         self.random_state = random_state
 
-    def fit(self, eps: np.ndarray, success: np.ndarray) -> TaskModel:
-        """eps (n, 2) perturbations p - x, success (n,) bool; n ≥ 4."""
+    @property
+    def conditioned(self) -> bool:
+        """Whether φ depends on the readings z too (``condition="readings"``)."""
+        return self.condition == "readings"
+
+    def fit(self, eps: np.ndarray, success: np.ndarray, z: np.ndarray | None = None) -> TaskModel:
+        """eps (n, 2) perturbations p - x, success (n,) bool, z (n, S) the grasps' readings
+        (needed when conditioned, ignored otherwise); n ≥ 4."""
         from threadpoolctl import threadpool_limits
 
         with threadpool_limits(1):  # see SensingModel.fit
-            return self._fit(eps, success)
+            return self._fit(eps, success, z)
 
-    def _fit(self, eps: np.ndarray, success: np.ndarray) -> TaskModel:
+    def _fit(self, eps: np.ndarray, success: np.ndarray, z) -> TaskModel:
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"condition must be one of {CONDITIONS}, not {self.condition!r}")
         eps = np.asarray(eps, dtype=float)
         y = np.asarray(success, dtype=float)
         if eps.ndim != 2 or eps.shape[1] != 2 or len(eps) != len(y) or len(y) < 4:
             raise ValueError(f"need (n ≥ 4, 2) perturbations and (n,) outcomes, got {eps.shape}")
         rng = np.random.default_rng(self.random_state)
+        features, kw = eps, {}
+        self.n_readings_ = 0
+        self.std_z_ = np.zeros((0, 0))
+        if self.conditioned:
+            if z is None:
+                raise ValueError("a task model conditioned on the readings needs z (n, S)")
+            z = np.asarray(z, dtype=float)
+            if z.ndim != 2 or len(z) != len(y) or z.shape[1] < 1:
+                raise ValueError(f"need (n, S) readings for {len(y)} trials, got {z.shape}")
+            features = np.hstack([eps, z])
+            self.n_readings_ = int(z.shape[1])
+            k = min(len(z), STD_READINGS)
+            pick = np.sort(np.random.default_rng(self.random_state + 1).permutation(len(z))[:k])
+            self.std_z_ = z[pick].copy()
+            kw["noise_bounds"] = (CONDITIONED_NOISE_FLOOR, 1e1)
         # Binary outcomes leave the marginal likelihood with poor local optima (seen: a flat
         # φ along r, ℓ_r = 70 std, φ(0) half the truth): two more seeded starts.
         self.gp_ = fit_gp(
-            eps,
+            features,
             y,
             rng,
             n_optimise=self.n_optimise,
             max_train=self.max_train,
             length_scale=0.5,
             restarts=self.restarts,
+            **kw,
         )
         self.extent_ = np.abs(eps).max(axis=0)
         self.n_trials_ = int(len(y))
         self.success_rate_ = float(y.mean())
-        self.mean_std_ = float(self.predict_std(self.box_grid()).mean())
+        self.mean_std_ = float(self.predict_std(*self._std_queries()).mean())
         return self
+
+    def _std_queries(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """(ε, z) where the predictive std is averaged: the box grid, times the stored
+        training readings when conditioned."""
+        box = self.box_grid()
+        if not self.conditioned:
+            return box, None
+        k = len(self.std_z_)
+        return np.tile(box, (k, 1)), np.repeat(self.std_z_, len(box), axis=0)
+
+    def _features(self, eps: np.ndarray, z) -> np.ndarray:
+        eps = np.asarray(eps, dtype=float).reshape(-1, 2)
+        if not self.conditioned:
+            return eps
+        if z is None:
+            raise ValueError("this task model is conditioned on the readings: pass z")
+        z = np.asarray(z, dtype=float)
+        if z.ndim == 1:
+            z = np.broadcast_to(z, (len(eps), len(z)))
+        if z.shape != (len(eps), self.n_readings_):
+            raise ValueError(f"need readings of {self.n_readings_} sensors, got {z.shape}")
+        return np.hstack([eps, z])
+
+    def phi_at_zero(self) -> float:
+        """φ(0): with readings, its mean over the stored training readings."""
+        self._check()
+        if not self.conditioned:
+            return float(self.predict(np.zeros((1, 2)))[0])
+        zeros = np.zeros((len(self.std_z_), 2))
+        return float(self.predict(zeros, self.std_z_).mean())
 
     def _check(self) -> None:
         if not hasattr(self, "gp_"):
@@ -101,37 +181,39 @@ class TaskModel(BaseEstimator):
         self._check()
         return np.all(np.abs(np.asarray(eps, dtype=float)) <= self.extent_ * (1 + 1e-9), axis=-1)
 
-    def predict(self, eps: np.ndarray) -> np.ndarray:
-        """φ(ε) for ε (n, 2) → (n,) in [0, 1] (0 outside the sampled box)."""
+    def predict(self, eps: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """φ(ε) (or φ(ε; z)) for ε (n, 2), z (S,) or (n, S) → (n,) in [0, 1] (0 outside
+        the sampled box). z is needed when conditioned and ignored otherwise."""
         self._check()
         eps = np.asarray(eps, dtype=float).reshape(-1, 2)
-        phi = np.clip(self.gp_.predict(eps), 0.0, 1.0)
+        phi = np.clip(self.gp_.predict(self._features(eps, z)), 0.0, 1.0)
         return np.where(self.inside(eps), phi, 0.0)
 
-    def predict_std(self, eps: np.ndarray) -> np.ndarray:
-        """The GP's latent predictive std of φ at ε (n, 2) → (n,)."""
+    def predict_std(self, eps: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
+        """The GP's latent predictive std of φ at ε (n, 2) (and z) → (n,)."""
         self._check()
-        return self.gp_.predict(np.asarray(eps, dtype=float).reshape(-1, 2), return_std=True)[1]
+        return self.gp_.predict(self._features(eps, z), return_std=True)[1]
 
     def std_versus_trials(
-        self, eps: np.ndarray, success: np.ndarray, counts: list[int]
+        self, eps: np.ndarray, success: np.ndarray, counts: list[int], z: np.ndarray | None = None
     ) -> list[dict]:
         """Average predictive std over the box after the first n trials, for n in counts.
 
         The paper's stopping criterion (Fig. 4, bottom). Each point re-solves the GP on the
-        first n trials (in the order given) with this fit's hyperparameters.
+        first n trials (in the order given) with this fit's hyperparameters. z: the
+        trials' readings, when conditioned.
         """
         self._check()
-        eps = np.asarray(eps, dtype=float)
         y = np.asarray(success, dtype=float)
+        F = self._features(eps, z)
         gp = self.gp_
-        Q = (self.box_grid() - gp.feat_mean) / gp.feat_scale / gp.length_scale
+        Q = (self._features(*self._std_queries()) - gp.feat_mean) / gp.feat_scale / gp.length_scale
         out = []
         for n in counts:
             n = int(min(n, len(y)))
             if n < 2:
                 continue
-            S = (eps[:n] - gp.feat_mean) / gp.feat_scale / gp.length_scale
+            S = (F[:n] - gp.feat_mean) / gp.feat_scale / gp.length_scale
             d2 = (S**2).sum(1)[:, None] + (S**2).sum(1)[None, :] - 2 * S @ S.T
             K = gp.constant * np.exp(-0.5 * np.maximum(d2, 0)) + (gp.noise + 1e-10) * np.eye(n)
             L = np.linalg.cholesky(K)
@@ -154,15 +236,26 @@ class TaskModel(BaseEstimator):
         self._check()
         out = self.gp_.to_arrays("phi_")
         out["extent"] = self.extent_
+        out["std_z"] = self.std_z_
         out["summary"] = np.array([self.n_trials_, self.success_rate_, self.mean_std_], float)
         return out
 
     @classmethod
     def from_arrays(cls, params: dict, arrays: dict[str, np.ndarray], meta=None) -> TaskModel:
-        model = cls(**params)
+        # a model saved before φ could depend on the readings is the paper's φ(ε)
+        model = cls(**({"condition": "none"} | dict(params)))
+        if model.condition not in CONDITIONS:
+            raise ValueError(f"condition must be one of {CONDITIONS}")
         model.gp_ = GaussianProcess.from_arrays("phi_", arrays)
-        if model.gp_.X.shape[1] != 2:
+        d = model.gp_.X.shape[1]
+        model.std_z_ = np.asarray(arrays.get("std_z", np.zeros((0, 0))), dtype=float)
+        model.n_readings_ = d - 2 if model.conditioned else 0
+        if not model.conditioned and d != 2:
             raise ValueError("the φ GP must take 2-D perturbations")
+        if model.conditioned and (
+            d < 3 or model.std_z_.ndim != 2 or model.std_z_.shape[1] != d - 2
+        ):
+            raise ValueError("a conditioned φ GP takes (ε, z) and stores readings std_z")
         model.extent_ = np.asarray(arrays["extent"], dtype=float).reshape(2)
         n, rate, std = np.asarray(arrays["summary"], dtype=float).reshape(3)
         model.n_trials_, model.success_rate_, model.mean_std_ = int(n), float(rate), float(std)
