@@ -395,3 +395,20 @@ def test_conditioned_task_model_round_trip_and_bad_input(hidden_task, tmp_path):
         cond.predict(eps)
     with pytest.raises(ValueError, match="needs z"):
         TaskModel(condition="readings").fit(np.zeros((10, 2)), np.ones(10))
+
+
+def test_conditioned_predictor_chooses_by_pooled_phi_and_scores_with_phi_of_readings(
+    sensing, hidden_task
+):
+    model, _, Zt = sensing
+    cond = hidden_task[1]
+    assert cond.conditioned and cond.loo_loglik_[1] > cond.loo_loglik_[0]
+    ap = ActionPredictor(model, cond)
+    pooled = ActionPredictor(model, hidden_task[0])  # φ(ε) alone, the same trials and seed
+    np.testing.assert_allclose(ap.phi_grid, pooled.phi_grid, atol=1e-12)
+    for z in Zt[:5]:
+        choice = ap.predict(z)
+        k = int(np.argmax(pooled.action_probabilities(z)))
+        np.testing.assert_allclose(choice.p, ap.grid_p[k])
+        assert choice.probability == pytest.approx(ap.action_probabilities(z).ravel()[k])
+        np.testing.assert_allclose(choice.grid_prob, ap.action_probabilities(z).ravel())

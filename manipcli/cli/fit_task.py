@@ -106,6 +106,8 @@ def fit_task(
         "extent": model.extent_.tolist(),
         "mean_std": model.mean_std_,
         "condition": model.condition,
+        "uses_readings": model.conditioned,
+        "loo_loglik": [round(float(v), 6) for v in model.loo_loglik_],
         "std_curve": curve,
         "fit_seconds": round(fit_seconds, 3),
     }
@@ -121,7 +123,10 @@ def fit_task(
         table.add_row(str(point["trials"]), f"{point['mean_std']:.4f}", f"{point['mean_phi']:.3f}")
     inv.show(table)
     inv.show(
-        f"success rate {y.mean():.2f}, φ(0) = {model.phi_at_zero():.2f}, "
+        f"success rate {y.mean():.2f}, φ(0) = {model.phi_at_zero():.2f}"
+        + (" (mean over readings)" if model.conditioned else "")
+        + f", leave-one-out log-likelihood φ(ε) {model.loo_loglik_[0]:.4f}, φ(ε; z) "
+        f"{model.loo_loglik_[1]:.4f} ({'readings used' if model.conditioned else 'φ(ε) kept'}), "
         f"box ±{model.extent_[0] * 1000:.1f} mm × ±{model.extent_[1]:.3f} rad; model {out_path}"
     )
     return {
@@ -132,6 +137,8 @@ def fit_task(
         "success_rate": round(float(y.mean()), 6),
         "phi_at_zero": round(model.phi_at_zero(), 6),
         "condition": model.condition,
+        "uses_readings": model.conditioned,
+        "loo_loglik": [round(float(v), 6) for v in model.loo_loglik_],
         "extent": [round(float(e), 6) for e in model.extent_],
         "mean_std": round(model.mean_std_, 6),
         "std_curve": curve,

@@ -69,7 +69,8 @@ class ActionPredictor:
                     f"{sensing.n_sensors_}"
                 )
             self._prepare_conditioned(task)
-            self.phi_grid = self._phi_for(task.std_z_).mean(0)  # a typical grasp's φ
+            # the pooled φ(ε), which chooses the action (see ``predict``)
+            self.phi_grid = task.predict_pooled(self.eps_grid.reshape(-1, 2)).reshape(ii.shape)
         else:
             self.phi_grid = task.predict(self.eps_grid.reshape(-1, 2)).reshape(ii.shape)
         rr, tt = np.meshgrid(s.r_grid_, s.theta_grid_, indexing="ij")
@@ -171,9 +172,24 @@ class ActionPredictor:
         return np.clip(out, 0.0, 1.0)  # FFT round-off only
 
     def predict(self, z: np.ndarray) -> ActionChoice:
-        """The best action for readings z (S,) and P(a_p = 1 | z) for every p."""
-        prob = self.action_probabilities(z)
-        k = int(np.argmax(prob))
+        """The best action for readings z (S,) and P(a_p = 1 | z) for every p.
+
+        With a task model conditioned on the readings the action is the argmax of Eq. 6
+        with the pooled φ(ε) and its probability is P(a_p = 1 | z) with φ(ε; z): the
+        pooled φ's shape in ε rests on every trial, φ(ε; z)'s shape for one grasp on the
+        trials with readings near z, and its argmax chased that noise (insert, validation:
+        the best action's θ moved off by up to 0.3 rad and success fell from 27 % to 4 %;
+        docs/post-grasp.md, *Calibration*). The reading-dependence is mostly a level (how
+        good the grasp is), which the probability takes from φ(ε; z).
+        """
+        z = np.asarray(z, dtype=float)
+        if self._conditioned:
+            mass = self.sensing.posterior(z)
+            k = int(np.argmax(self.convolve(mass)))
+            prob = self.convolve(mass, self.phi_grid_for(z))
+        else:
+            prob = self.action_probabilities(z)
+            k = int(np.argmax(prob))
         best = float(prob.ravel()[k])
         return ActionChoice(
             p=self.grid_p[k].copy(),

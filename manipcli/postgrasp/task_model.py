@@ -23,6 +23,8 @@ independently of the grasp, the perturbed trials identify P(success | ε, z) dir
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg
 from sklearn.base import BaseEstimator
@@ -37,6 +39,14 @@ STD_READINGS = 12
 #: are noisy, and in five dimensions the marginal likelihood otherwise interpolates them
 #: (seen: noise 1e-6, length scales of a few mm on insert)
 CONDITIONED_NOISE_FLOOR = 0.1
+
+
+def _loo_loglik(gp: GaussianProcess, y: np.ndarray) -> float:
+    """Mean leave-one-out Bernoulli log-likelihood of the outcomes at the GP's training
+    points, its means clipped to [0.001, 0.999]."""
+    p = np.clip(gp.loo_mean(), 1e-3, 1 - 1e-3)
+    t = np.asarray(y, dtype=float)[gp.train_index]
+    return float(np.mean(t * np.log(p) + (1 - t) * np.log(1 - p)))
 
 
 class TaskModel(BaseEstimator):
@@ -55,6 +65,9 @@ class TaskModel(BaseEstimator):
     Attributes
     ----------
     gp_ : GaussianProcess on ε, or on (ε, z) when conditioned (standardised inside)
+    uses_readings_ : bool, whether φ(ε; z) was kept (``conditioned``)
+    loo_loglik_ : (2,) float, leave-one-out log-likelihood of φ(ε) and of φ(ε; z) (nan if
+        not fitted)
     n_readings_ : int, S (0: not conditioned)
     std_z_ : (k, S) float, the training readings that average std and φ(0) ((0, 0) if not
         conditioned)
@@ -82,7 +95,11 @@ class TaskModel(BaseEstimator):
 
     @property
     def conditioned(self) -> bool:
-        """Whether φ depends on the readings z too (``condition="readings"``)."""
+        """Whether the fitted φ depends on the readings z too: ``condition="readings"``
+        and φ(ε; z) predicted the training outcomes better than φ(ε) (leave-one-out),
+        ``uses_readings_``. Before fitting: whether it was asked for."""
+        if hasattr(self, "uses_readings_"):
+            return bool(self.uses_readings_)
         return self.condition == "readings"
 
     def fit(self, eps: np.ndarray, success: np.ndarray, z: np.ndarray | None = None) -> TaskModel:
@@ -104,7 +121,7 @@ class TaskModel(BaseEstimator):
         features, kw = eps, {}
         self.n_readings_ = 0
         self.std_z_ = np.zeros((0, 0))
-        if self.conditioned:
+        if self.condition == "readings":
             if z is None:
                 raise ValueError("a task model conditioned on the readings needs z (n, S)")
             z = np.asarray(z, dtype=float)
@@ -118,16 +135,27 @@ class TaskModel(BaseEstimator):
             kw["noise_bounds"] = (CONDITIONED_NOISE_FLOOR, 1e1)
         # Binary outcomes leave the marginal likelihood with poor local optima (seen: a flat
         # φ along r, ℓ_r = 70 std, φ(0) half the truth): two more seeded starts.
-        self.gp_ = fit_gp(
-            features,
-            y,
-            rng,
-            n_optimise=self.n_optimise,
-            max_train=self.max_train,
-            length_scale=0.5,
-            restarts=self.restarts,
-            **kw,
-        )
+        gp_kw = {
+            "n_optimise": self.n_optimise,
+            "max_train": self.max_train,
+            "length_scale": 0.5,
+            "restarts": self.restarts,
+        }
+        # φ(ε) first, from the seed's generator as when not conditioned (the same fit)
+        self.gp_eps_ = fit_gp(eps, y, rng, **gp_kw)
+        self.gp_ = self.gp_eps_
+        self.loo_loglik_ = (_loo_loglik(self.gp_eps_, y), math.nan)
+        self.uses_readings_ = False
+        if self.condition == "readings":
+            gp = fit_gp(features, y, rng, **gp_kw, **kw)
+            self.loo_loglik_ = (self.loo_loglik_[0], _loo_loglik(gp, y))
+            # In five dimensions the GP can overfit binary outcomes (insert: noise at its
+            # floor, length scales of 0.01 std, leave-one-out log-likelihood -0.262 against
+            # -0.225 for φ(ε)); then the readings are left out.
+            if self.loo_loglik_[1] > self.loo_loglik_[0]:
+                self.gp_, self.uses_readings_ = gp, True
+        if not self.uses_readings_:
+            self.n_readings_, self.std_z_ = 0, np.zeros((0, 0))
         self.extent_ = np.abs(eps).max(axis=0)
         self.n_trials_ = int(len(y))
         self.success_rate_ = float(y.mean())
@@ -189,6 +217,15 @@ class TaskModel(BaseEstimator):
         phi = np.clip(self.gp_.predict(self._features(eps, z)), 0.0, 1.0)
         return np.where(self.inside(eps), phi, 0.0)
 
+    def predict_pooled(self, eps: np.ndarray) -> np.ndarray:
+        """The paper's φ(ε), pooled over all grasps, for ε (n, 2) → (n,) in [0, 1] (0
+        outside the box); the same as ``predict`` when not conditioned. A conditioned model
+        chooses its actions by it (``ActionPredictor``)."""
+        self._check()
+        eps = np.asarray(eps, dtype=float).reshape(-1, 2)
+        phi = np.clip(self.gp_eps_.predict(eps), 0.0, 1.0)
+        return np.where(self.inside(eps), phi, 0.0)
+
     def predict_std(self, eps: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """The GP's latent predictive std of φ at ε (n, 2) (and z) → (n,)."""
         self._check()
@@ -237,6 +274,10 @@ class TaskModel(BaseEstimator):
         out = self.gp_.to_arrays("phi_")
         out["extent"] = self.extent_
         out["std_z"] = self.std_z_
+        out["uses_readings"] = np.array([float(self.conditioned)])
+        out["loo_loglik"] = np.asarray(getattr(self, "loo_loglik_", (math.nan, math.nan)))
+        if self.conditioned:
+            out.update(self.gp_eps_.to_arrays("phieps_"))
         out["summary"] = np.array([self.n_trials_, self.success_rate_, self.mean_std_], float)
         return out
 
@@ -248,6 +289,11 @@ class TaskModel(BaseEstimator):
             raise ValueError(f"condition must be one of {CONDITIONS}")
         model.gp_ = GaussianProcess.from_arrays("phi_", arrays)
         d = model.gp_.X.shape[1]
+        used = float(np.asarray(arrays.get("uses_readings", [d > 2]), dtype=float).reshape(-1)[0])
+        model.uses_readings_ = bool(used) and model.condition == "readings"
+        model.loo_loglik_ = tuple(
+            float(v) for v in np.asarray(arrays.get("loo_loglik", [math.nan] * 2)).reshape(2)
+        )
         model.std_z_ = np.asarray(arrays.get("std_z", np.zeros((0, 0))), dtype=float)
         model.n_readings_ = d - 2 if model.conditioned else 0
         if not model.conditioned and d != 2:
@@ -256,6 +302,11 @@ class TaskModel(BaseEstimator):
             d < 3 or model.std_z_.ndim != 2 or model.std_z_.shape[1] != d - 2
         ):
             raise ValueError("a conditioned φ GP takes (ε, z) and stores readings std_z")
+        model.gp_eps_ = model.gp_
+        if model.conditioned:
+            model.gp_eps_ = GaussianProcess.from_arrays("phieps_", arrays)
+            if model.gp_eps_.X.shape[1] != 2:
+                raise ValueError("the pooled φ GP must take 2-D perturbations")
         model.extent_ = np.asarray(arrays["extent"], dtype=float).reshape(2)
         n, rate, std = np.asarray(arrays["summary"], dtype=float).reshape(3)
         model.n_trials_, model.success_rate_, model.mean_std_ = int(n), float(rate), float(std)
