@@ -13,7 +13,9 @@
 # 3. `collect task --policy perturb` for place, drop and insert: TRIALS trials each, the
 #    action parameter p = x + ε with ε uniform in the task's own ±Δr × ±Δθ box
 #    (plugins.tasks.<task>.perturb; override with PERTURB_PLACE=0.015,0.35 etc.);
-# 4. `fit-task` per task: φ(ε) and its mean predictive std against trials (Fig. 4 bottom);
+# 4. `fit-task` per task: φ(ε; z) (φ conditioned on the readings, kept if it predicts the
+#    held-out outcomes better than the paper's φ(ε); docs/post-grasp.md, *Calibration*) and
+#    the mean predictive std against trials (Fig. 4 bottom);
 # 5. `collect task --policy predicted` per task: VALIDATION trials each, the best action
 #    from the finger encoders alone, with its predicted probability (the validation);
 # 6. `manip analyse` of all of it: calibration (reliability diagram, ECE) and success rate
