@@ -209,7 +209,9 @@ class TrialKind(Kind):
             # a config value that is a condition already (tactile.target_success) is not a second
             if key.startswith(self.ignored_config) or key.rsplit(".", 1)[-1] in self.conditions:
                 continue
-            values = {_hashable(c.get(key)) for c in configs}
+            # a key a run does not record (a setting added after it was made) is unknown
+            # there, not different: only the runs that record it are compared
+            values = {_hashable(c[key]) for c in configs if key in c}
             if len(values) > 1:
                 out.append(key)
         return out
