@@ -20,7 +20,7 @@
 # Duration of the full script (400 picks): about 40 minutes on one free core, ~2,300
 # CPU-seconds: ~1.5 s per static pick, ~10 s per dynamic pick (640×480 frames rendered at
 # 15 Hz over an ~8 s cycle), plus ~2 s per command started; WORKERS=2 on two free cores
-# about halves it (2026-12-17, quiet machine: 16 minutes, static 1.2 min per condition,
+# about halves it (2026-12-18, quiet machine: 14.6 minutes; 2026-12-17: 16, static 1.2 min per condition,
 # dynamic 6.5 min). Measured from CPU times, the machine being shared: the PICKS=4 smoke
 # run (16 picks and the report) used 81 CPU-s, 8 min of wall time at load 12 on 2 cores.
 # Time is honest (the belt moves while perception and planning think), so a loaded
