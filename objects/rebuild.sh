@@ -86,5 +86,14 @@ for name in "${names[@]}"; do
       manip record-grasp "$name" --hand barrett --goal-region auto --runs-dir "$runs" -q || \
         echo "$name: no Barrett grasp tolerated a measured pose error; default goal region" ;;
   esac
+  # whose tolerated errors are no box (docs/tactile.md, "Goal regions"): the goal grasp
+  # tried on a grid of errors, the set it holds becomes its region (~10 min each)
+  case "$name" in
+    box|drill|teacup|pitcher)
+      manip record-grasp "$name" --hand barrett --goal-region map --runs-dir "$runs" -q ;;
+    cooler|mug)
+      manip record-grasp "$name" --hand barrett --goal-region map \
+        --set record_grasp.error_set_cells=7x7x7 --runs-dir "$runs" -q ;;
+  esac
 done
 rm -rf "$runs"
