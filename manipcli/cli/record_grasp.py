@@ -187,12 +187,8 @@ def _region_size(region, period: float) -> float:
 
 
 def _region_dict(region) -> dict:
-    return {
-        "x": region.x,
-        "y": region.y,
-        "theta": region.theta,
-        "theta_period": region.theta_period,
-    }
+    """The region's half-widths (a measured set's bits stay in the database)."""
+    return {k: v for k, v in region.to_dict().items() if k != "tolerated"}
 
 
 def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:

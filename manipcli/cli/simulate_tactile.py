@@ -149,20 +149,19 @@ def simulate_tactile(
     t = time.perf_counter()
     with inv.executor() as executor:
         tables = ensure_tables(cfg.tables_dir, model, hand_obj, wrts, spec, executor=executor)
+        fine_tables = (
+            []
+            if fine is None
+            else ensure_tables(cfg.tables_dir, model, hand_obj, wrts, fine, executor=executor)
+        )
     computed = [name for name, seconds, _ in tables if seconds > 0]
+    computed += [f"{name} (refine)" for name, seconds, _ in fine_tables if seconds > 0]
     if computed:
         inv.info(f"computed {len(computed)} observation tables in {time.perf_counter() - t:.1f} s")
-    for _, _, path in tables:
+    for _, _, path in [*tables, *fine_tables]:
         inv.input(path, "observation table")
     refine_payload = None
     if fine is not None:
-        with inv.executor() as executor:
-            fine_tables = ensure_tables(
-                cfg.tables_dir, model, hand_obj, wrts, fine, executor=executor
-            )
-        for _, _, path in fine_tables:
-            inv.input(path, "observation table")
-        computed += [f"{name} (refine)" for name, seconds, _ in fine_tables if seconds > 0]
         refine_payload = {
             "grid": fine,
             "tables": {name: path for name, _, path in fine_tables},

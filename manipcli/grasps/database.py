@@ -89,11 +89,12 @@ class ErrorSet:
         """(...) bool for errors (...) each; dθ already wrapped (ignored for C∞)."""
         out = np.ones(np.broadcast(dx, dy, dtheta).shape, dtype=bool)
         idx = []
-        for axis, v in zip((self.x, self.y, self.theta), (dx, dy, dtheta), strict=True):
+        axes = (self.x, self.y, self.theta)
+        for a, (axis, v) in enumerate(zip(axes, (dx, dy, dtheta), strict=True)):
             v = np.broadcast_to(np.asarray(v, dtype=float), out.shape)
             if len(axis) == 1:
                 idx.append(np.zeros(out.shape, dtype=np.int64))
-                if axis is not self.theta:
+                if a < 2:  # a single x or y tried: only that error; θ alone: C∞, any
                     out &= np.abs(v - axis[0]) <= 1e-12
                 continue
             step = (axis[-1] - axis[0]) / (len(axis) - 1)

@@ -56,12 +56,7 @@ class Tolerance:
 
     def summary(self) -> dict[str, Any]:
         return {
-            "goal_region": {
-                "x": self.region.x,
-                "y": self.region.y,
-                "theta": self.region.theta,
-                "theta_period": self.region.theta_period,
-            },
+            "goal_region": {k: v for k, v in self.region.to_dict().items() if k != "tolerated"},
             "box": list(self.box),
             "trials": len(self.tried),
             "failures": sum(1 for _, ok, _ in self.tried if not ok),

@@ -106,11 +106,11 @@ def write_obj_groups(path: Path, meshes: list[trimesh.Trimesh], names: list[str]
     Path(path).write_text("".join(chunks))
 
 
-def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
-    """The ``o`` groups of an OBJ written by ``write_obj_groups``, one mesh each (a file
-    without groups is one mesh). Raises ValueError on a malformed file."""
+def _parse_obj(path: Path) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Vertices (n, 3) and, per ``o`` group, faces (m, 3) 0-based of an OBJ written by
+    ``write_obj_groups`` (empty groups dropped); ValueError as ``read_obj`` says."""
+    vertices: list[list[str]] = []
     groups: list[list[list[str]]] = [[]]
-    vertices = []
     for line in Path(path).read_text().splitlines():
         if line.startswith("o ") and groups[-1]:
             groups.append([])
@@ -120,18 +120,29 @@ def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
             groups[-1].append([item.split("/")[0] for item in line[2:].split()])
     try:
         v = np.array(vertices, dtype=float).reshape(-1, 3)
-        out = []
-        for faces in groups:
-            f = np.array(faces, dtype=np.int64).reshape(-1, 3) - 1
-            if f.size and (f.min() < 0 or f.max() >= len(v)):
-                raise ValueError("a face index is out of range")
-            if f.size:
-                used = np.unique(f)
-                remap = np.full(len(v), -1, dtype=np.int64)
-                remap[used] = np.arange(len(used))
-                out.append(trimesh.Trimesh(v[used], remap[f], process=False))
+        faces = [np.array(g, dtype=np.int64).reshape(-1, 3) - 1 for g in groups]
     except ValueError as exc:
-        raise ValueError(f"malformed OBJ ({exc})") from None
+        raise ValueError(f"malformed vertex or face line ({exc})") from None
+    every = np.concatenate(faces)
+    if len(every) == 0:
+        raise ValueError("no triangles")
+    if every.min() < 0 or every.max() >= len(v):
+        raise ValueError("face indices out of range")
+    if not np.isfinite(v).all():
+        raise ValueError("vertices with NaN or infinity")
+    return v, [f for f in faces if len(f)]
+
+
+def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
+    """The ``o`` groups of an OBJ written by ``write_obj_groups``, one mesh each (a file
+    without groups is one mesh). Raises ValueError on a malformed file."""
+    v, faces = _parse_obj(path)
+    out = []
+    for f in faces:
+        used = np.unique(f)
+        remap = np.full(len(v), -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        out.append(trimesh.Trimesh(v[used], remap[f], process=False))
     return out
 
 
@@ -140,21 +151,5 @@ def read_obj(path: Path) -> trimesh.Trimesh:
 
     Raises ValueError when the file is not such an OBJ (truncated, indices out of range).
     """
-    vertices, faces = [], []
-    for line in Path(path).read_text().splitlines():
-        if line.startswith("v "):
-            vertices.append(line[2:].split())
-        elif line.startswith("f "):
-            faces.append([item.split("/")[0] for item in line[2:].split()])
-    try:
-        v = np.array(vertices, dtype=float).reshape(-1, 3)
-        f = np.array(faces, dtype=np.int64).reshape(-1, 3) - 1
-    except ValueError as exc:
-        raise ValueError(f"malformed vertex or face line ({exc})") from None
-    if len(f) == 0:
-        raise ValueError("no triangles")
-    if f.min() < 0 or f.max() >= len(v):
-        raise ValueError("face indices out of range")
-    if not np.isfinite(v).all():
-        raise ValueError("vertices with NaN or infinity")
-    return trimesh.Trimesh(v, f, process=False)
+    v, faces = _parse_obj(path)
+    return trimesh.Trimesh(v, np.concatenate(faces), process=False)
