@@ -96,3 +96,16 @@ def test_bad_inputs_are_one_line(manip, runs):
     assert_bad_input(
         manip("fit-task", str(runs / "place.mcap"), "--task", "drop"), "no trials", "place"
     )
+
+
+def test_fit_task_can_fit_the_papers_phi(manip, runs):
+    """fit.task_condition = "none": φ(ε) alone, with no readings to compare against."""
+    r = manip(
+        "fit-task", str(runs / "place.mcap"), "--task", "place", "--set",
+        "fit.task_condition=none", *FAST, "--json",
+    )  # fmt: skip
+    assert r.returncode == 0, r
+    out = r.json()
+    assert out["condition"] == "none" and out["uses_readings"] is False
+    loo = out["loo_loglik"]
+    assert loo[0] < 0 and loo[1] is None  # φ(ε; z) not fitted, nothing compared

@@ -2,6 +2,8 @@
 
     python3 examples/postgrasp/compare_paper.py analyse.json            # print the section
     python3 examples/postgrasp/compare_paper.py analyse.json REPORT.md  # insert it there
+    python3 examples/postgrasp/compare_paper.py analyse.json REPORT.md MODELS  # and the
+        # recalibration maps of MODELS/task-T-calibrated (written by `fit-task --calibrate`)
 
 In a report the section goes before its provenance table (or at the end if it has none).
 
@@ -44,19 +46,25 @@ def section(path: str) -> list[str]:
         f"(issue 5): at most {ECE_TARGET}.\n"
     )
     cols = ["task", "paper: all → thresholded", "manip: trials", "manip: all"]
-    cols += [f"manip: top {100 * k:g}%" for k in KEPT] + ["ECE", "ECE if calibrated"]
+    cols += [f"manip: top {100 * k:g}%" for k in KEPT] + [
+        "ECE",
+        "ECE before recalibration",
+        "ECE if calibrated",
+    ]
     add("| " + " | ".join(cols) + " |")
     add("| " + " | ".join("---" for _ in cols) + " |")
     for task in ("place", "drop", "insert"):
         paper = " → ".join(PAPER[task])
         e = entries.get(task)
         if e is None:
-            add(f"| {task} | {paper} | 0 | – | – | – | – | – |")
+            add("| " + " | ".join([task, paper, "0"] + ["–"] * (len(cols) - 3)) + " |")
             continue
         c = e["curve"]
         cells = [task, paper, str(e["n"]), at(c, 1.0), *(at(c, k) for k in KEPT)]
         ok = "" if e["ece"] <= ECE_TARGET else " (above target)"
-        cells += [f"{e['ece']:.3f}{ok}", f"{e['ece_if_calibrated']:.3f}"]
+        raw = e.get("ece_raw")
+        cells += [f"{e['ece']:.3f}{ok}", "–" if raw is None else f"{raw:.3f}"]
+        cells += [f"{e['ece_if_calibrated']:.3f}"]
         add("| " + " | ".join(cells) + " |")
     add(
         "\nWhere the simulation departs from the paper's set-up by design (the simulated "
@@ -67,8 +75,45 @@ def section(path: str) -> list[str]:
     return out
 
 
+def recalibration(models: str) -> list[str]:
+    """The Markdown lines of the recalibration maps found in ``models``."""
+    import os
+
+    rows = []
+    for task in ("place", "drop", "insert"):
+        path = os.path.join(models, f"task-{task}-calibrated", "model.json")
+        if not os.path.isfile(path):
+            continue
+        with open(path, encoding="utf-8") as fh:
+            c = json.load(fh).get("info", {}).get("calibration", {})
+        cross = c.get("ece_crossfit")
+        rows.append(
+            f"| {task} | {c['trials']} | {c['mean_predicted_raw']:.3f} | "
+            f"{100 * c['success_rate']:.1f}% | {c['slope']:.3f} | {c['intercept']:.3f} | "
+            f"{c['ece_raw']:.3f} | {'–' if cross is None else f'{cross:.3f}'} |"
+        )
+    if not rows:
+        return []
+    return [
+        "## Recalibration\n",
+        "The map P ↦ σ(a · logit P + b) of each task model's raw predictions (Eq. 6) onto the "
+        "outcomes of predicted trials of its own (`manip fit-task --calibrate`; grasps "
+        "other than the validation's), which the validation above applies: the same "
+        "actions, calibrated probabilities. ECE cross-fitted: the map fitted on one half "
+        "of these trials, judged on the other.\n",
+        "| task | trials | mean raw prediction | observed | slope a | intercept b | ECE raw "
+        "| ECE cross-fitted |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        *rows,
+        "",
+    ]
+
+
 def main(args: list[str]) -> None:
-    text = "\n".join(section(args[0]))
+    lines = section(args[0])
+    if len(args) > 2:
+        lines += recalibration(args[2])
+    text = "\n".join(lines)
     if len(args) < 2:
         sys.stdout.write(text)
         return

@@ -16,12 +16,19 @@
 # 4. `fit-task` per task: φ(ε; z) (φ conditioned on the readings, kept if it predicts the
 #    held-out outcomes better than the paper's φ(ε); docs/post-grasp.md, *Calibration*) and
 #    the mean predictive std against trials (Fig. 4 bottom);
-# 5. `collect task --policy predicted` per task: VALIDATION trials each, the best action
-#    from the finger encoders alone, with its predicted probability (the validation);
-# 6. `manip analyse` of all of it: calibration (reliability diagram, ECE) and success rate
-#    against the fraction of grasps kept as the abort threshold rises (Fig. 6), the
-#    sensing and task models' figures, into REPORT (default docs/results-post-grasp.md),
-#    followed by the paper's figures beside manip's (examples/postgrasp/compare_paper.py).
+# 5. recalibration per task (a deviation from the paper, docs/post-grasp.md,
+#    *Calibration*): `collect task --policy predicted` with the fitted models, CALIBRATION
+#    trials (default VALIDATION), then `fit-task --calibrate`: the increasing map of their
+#    raw predictions onto their outcomes (Platt scaling), saved as models/task-T-calibrated;
+# 6. `collect task --policy predicted` per task with the recalibrated model: VALIDATION
+#    trials each on grasps of their own, the best action from the finger encoders alone
+#    (the same action the raw model chooses), with its predicted probability (calibrated)
+#    and the raw one (the validation);
+# 7. `manip analyse` of all of it but the calibration trials: calibration (reliability
+#    diagram, ECE, and the raw predictions' ECE) and success rate against the fraction of
+#    grasps kept as the abort threshold rises (Fig. 6), the sensing and task models'
+#    figures, into REPORT (default docs/results-post-grasp.md), followed by the paper's
+#    figures beside manip's and the recalibration maps (examples/postgrasp/compare_paper.py).
 #
 # Runs go to runs/postgrasp-results/ in the repository (OUT=... to change it), one folder
 # per step, models to its models/ folder. The folders are kept between invocations: with
@@ -46,6 +53,7 @@ repo="$(cd "$(dirname "$0")/../.." && pwd)"
 grasps="${1:-2000}"
 trials="${2:-1000}"
 validation="${3:-500}"
+calibration="${CALIBRATION:-$validation}"
 workers="${4:-$(python3 -c 'import os; print(os.cpu_count())')}"
 cd "$repo"
 # relative to the repository: the report names its runs and command lines by these paths
@@ -83,9 +91,20 @@ for task in "${tasks[@]}"; do
     --out "$models/task-$task"
 done
 
+# recalibration: predicted trials of the fitted models (their own grasps, not the
+# validation's: each step has its own seed), and the map of their predictions onto their
+# outcomes, saved with a copy of the model (the same actions, calibrated probabilities)
+for task in "${tasks[@]}"; do
+  step "calibrate-$task" collect task --task "$task" --policy predicted \
+    --sensing-model "$models/sensing" --task-model "$models/task-$task" \
+    --trials "$calibration" --workers "$workers"
+  step "recalibrate-$task" fit-task "$out/calibrate-$task"/*.mcap --task "$task" \
+    --calibrate "$models/task-$task" --out "$models/task-$task-calibrated"
+done
+
 for task in "${tasks[@]}"; do
   step "predicted-$task" collect task --task "$task" --policy predicted \
-    --sensing-model "$models/sensing" --task-model "$models/task-$task" \
+    --sensing-model "$models/sensing" --task-model "$models/task-$task-calibrated" \
     --trials "$validation" --workers "$workers"
 done
 
@@ -96,5 +115,5 @@ done
 rm -rf "$out/analyse"
 manip analyse "${analysed[@]}" --report "$report" --runs-dir "$out/analyse" --json -q \
   > "$out/analyse.json"
-python3 "$repo/examples/postgrasp/compare_paper.py" "$out/analyse.json" "$report"
+python3 "$repo/examples/postgrasp/compare_paper.py" "$out/analyse.json" "$report" "$models"
 echo "wrote $report"

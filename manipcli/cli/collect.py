@@ -241,6 +241,11 @@ def task(
         "trials_per_second": round(trials / seconds, 3),
     }
     if policy == "predicted":
+        from manipcli.postgrasp.io import arrays_sha256
+
+        # the models' identities: `fit-task --calibrate` learns only from runs of its model
+        out["sensing_model_sha256"] = arrays_sha256(sensing)
+        out["task_model_sha256"] = arrays_sha256(task_m)
         predicted = [r["predicted"] for r in judged]
         mean = sum(predicted) / len(predicted) if predicted else None
         out["mean_predicted"] = round(mean, 4) if mean is not None else None

@@ -19,6 +19,11 @@ default) has φ(ε; z): the same convolution with φ sampled on the ε grid for 
 Σ_x P(x|z) φ(p - x; z). Its GP kernel factorises over ε and z, so the ε half of the
 kernel matrix is computed once and a grasp costs one matrix-vector product and two more
 FFTs.
+
+A task model recalibrated by `manip fit-task --calibrate` maps every P(a_p = 1 | z) by its
+increasing ``Recalibration`` (Platt scaling learnt from predicted trials): the best action
+is the same, its probability the calibrated one (``ActionChoice.raw_probability`` keeps
+Eq. 6's).
 """
 
 from __future__ import annotations
@@ -40,6 +45,8 @@ class ActionChoice:
     grid_p: np.ndarray  # (m, 2) every action on the grid
     grid_prob: np.ndarray  # (m,) P(a_p = 1 | z) for each
     abort: bool  # probability below the predictor's abort threshold
+    raw_probability: float  # the best action's P(a_p = 1 | z) before the task model's
+    # recalibration (the same as probability when it has none)
 
 
 class ActionPredictor:
@@ -48,6 +55,7 @@ class ActionPredictor:
     def __init__(self, sensing, task, abort_threshold: float = 0.0):
         self.sensing = sensing
         self.task = task
+        self.calibration = getattr(task, "calibration_", None)
         self.abort_threshold = float(abort_threshold)
         s = sensing
         dr = float(s.r_grid_[1] - s.r_grid_[0])
@@ -125,19 +133,34 @@ class ActionPredictor:
         cls, sensing_model: Path | str, task_model: Path | str, abort_threshold: float = 0.0
     ) -> ActionPredictor:
         """From the folders written by ``fit-sensing`` and ``fit-task`` (validated)."""
+        from manipcli.errors import BadInput
         from manipcli.postgrasp.io import load_sensing, load_task
 
-        sensing, _ = load_sensing(sensing_model)
-        task, _ = load_task(task_model)
+        sensing, s_meta = load_sensing(sensing_model)
+        task, t_meta = load_task(task_model)
+        wanted = t_meta.get("info", {}).get("calibration", {}).get("sensing_model_sha256")
+        if task.calibration_ is not None and wanted != s_meta.get("arrays_sha256"):
+            raise BadInput(
+                f"the task model {task_model} was recalibrated with another sensing model "
+                f"than {sensing_model}",
+                "use the sensing model it was calibrated with, or recalibrate it "
+                "(`manip fit-task --calibrate`)",
+            )
         return cls(sensing, task, abort_threshold)
 
     def action_probabilities(self, z: np.ndarray) -> np.ndarray:
         """P(a_p = 1 | z) on the posterior grid: z (S,) → (nr, nθ) float."""
+        return self._calibrated(self._raw_probabilities(z))
+
+    def _raw_probabilities(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=float)
         mass = self.sensing.posterior(z)
         if not self._conditioned:
             return self.convolve(mass)
         return self.convolve(mass, self.phi_grid_for(z))
+
+    def _calibrated(self, prob: np.ndarray) -> np.ndarray:
+        return prob if self.calibration is None else self.calibration(prob)
 
     def convolve(self, mass: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
         """Σ_x φ(ε(p, x)) mass(x) for cell masses (nr, nθ) → (nr, nθ), ε = p - x.
@@ -180,21 +203,24 @@ class ActionPredictor:
         trials with readings near z, and its argmax chased that noise (insert, validation:
         the best action's θ moved off by up to 0.3 rad and success fell from 27 % to 4 %;
         docs/post-grasp.md, *Calibration*). The reading-dependence is mostly a level (how
-        good the grasp is), which the probability takes from φ(ε; z).
+        good the grasp is), which the probability takes from φ(ε; z). A recalibrated model
+        maps the probabilities (module docstring); the threshold applies to the mapped one.
         """
         z = np.asarray(z, dtype=float)
         if self._conditioned:
             mass = self.sensing.posterior(z)
             k = int(np.argmax(self.convolve(mass)))
-            prob = self.convolve(mass, self.phi_grid_for(z))
+            raw = self.convolve(mass, self.phi_grid_for(z))
         else:
-            prob = self.action_probabilities(z)
-            k = int(np.argmax(prob))
-        best = float(prob.ravel()[k])
+            raw = self._raw_probabilities(z)
+            k = int(np.argmax(raw))
+        prob = self._calibrated(raw).ravel()
+        best = float(prob[k])
         return ActionChoice(
             p=self.grid_p[k].copy(),
             probability=best,
             grid_p=self.grid_p,
-            grid_prob=prob.ravel(),
+            grid_prob=prob,
             abort=best < self.abort_threshold,
+            raw_probability=float(raw.ravel()[k]),
         )

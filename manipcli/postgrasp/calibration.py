@@ -7,12 +7,16 @@ Pure functions of (predicted probability, outcome) arrays, for ``manip analyse``
   Clopper–Pearson on request): Fig. 6 top;
 - ``expected_calibration_error``: Σ_b (n_b / n) |observed_b - predicted_b|;
 - ``threshold_curve``: executing only grasps predicted at or above a rising threshold,
-  the success rate among the kept against the fraction kept: Fig. 6 bottom.
+  the success rate among the kept against the fraction kept: Fig. 6 bottom;
+- ``Recalibration``: a monotone map of predicted probabilities learnt from predicted
+  trials with known outcomes (Platt scaling, `manip fit-task --calibrate`), and
+  ``crossfit_ece``, the ECE such a map reaches on trials it was not fitted on.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -143,3 +147,88 @@ def summary(predicted, outcome, n_bins: int = 10) -> dict:
         "bins": {k: clean(np.asarray(v, dtype=float)) for k, v in bins.items()},
         "curve": {k: np.asarray(v).tolist() for k, v in curve.items()},
     }
+
+
+#: predictions are clipped to [EPS, 1 - EPS] before the logit (Eq. 6 gives exact zeros
+#: for actions whose every state lies outside φ's box)
+LOGIT_EPS = 1e-4
+
+
+def _logit(p: np.ndarray) -> np.ndarray:
+    p = np.clip(np.asarray(p, dtype=float), LOGIT_EPS, 1 - LOGIT_EPS)
+    return np.log(p) - np.log1p(-p)
+
+
+def _logistic_fit(t: np.ndarray, y: np.ndarray, iterations: int = 100) -> tuple[float, float]:
+    """Maximum-likelihood (a, b) of P(y = 1) = σ(a t + b), by Newton's method on the
+    log-likelihood (concave; a tiny ridge keeps separable data finite)."""
+    X = np.stack([t, np.ones_like(t)], axis=1)
+    w = np.zeros(2)
+    for _ in range(iterations):
+        q = 1.0 / (1.0 + np.exp(-(X @ w)))
+        grad = X.T @ (y - q) - 1e-6 * w
+        hess = (X * (q * (1 - q))[:, None]).T @ X + 1e-6 * np.eye(2)
+        step = np.linalg.solve(hess, grad)
+        w += step
+        if np.max(np.abs(step)) < 1e-10:
+            break
+    return float(w[0]), float(w[1])
+
+
+@dataclass(frozen=True)
+class Recalibration:
+    """P ↦ σ(slope · logit(P) + intercept): Platt scaling of predicted probabilities.
+
+    Fitted by maximum likelihood (logistic regression of the outcomes on the logit of the
+    predictions, unpenalised) on trials of the policy it is to correct: grasps, actions
+    chosen and outcomes as the validation will have them. With slope > 0 the map is
+    strictly increasing, so it changes no ranking: the best action of every grasp and the
+    grasps kept by a threshold on the raw prediction stay the same.
+    """
+
+    slope: float
+    intercept: float
+
+    def __call__(self, predicted) -> np.ndarray:
+        t = self.slope * _logit(predicted) + self.intercept
+        return 1.0 / (1.0 + np.exp(-t))
+
+    @classmethod
+    def fit(cls, predicted, outcome) -> Recalibration:
+        """The maximum-likelihood map; ``ValueError`` if the outcomes are all alike or the
+        predictions do not rank them (slope ≤ 0: no increasing map fits)."""
+        p, y = _check(predicted, outcome)
+        if len(y) < 2 or y.min() == y.max():
+            raise ValueError("calibration needs both successes and failures")
+        slope, intercept = _logistic_fit(_logit(p), y)
+        if not slope > 0:
+            raise ValueError(
+                f"the predictions do not rank the outcomes (fitted slope {slope:.3g} ≤ 0)"
+            )
+        return cls(slope, intercept)
+
+    def to_array(self) -> np.ndarray:
+        return np.array([self.slope, self.intercept], dtype=float)
+
+    @classmethod
+    def from_array(cls, a) -> Recalibration:
+        slope, intercept = (float(v) for v in np.asarray(a, dtype=float).reshape(2))
+        if not (slope > 0 and math.isfinite(intercept)):
+            raise ValueError("a recalibration needs a positive slope and a finite intercept")
+        return cls(slope, intercept)
+
+
+def crossfit_ece(predicted, outcome, folds: int = 2, seed: int = 0, n_bins: int = 10) -> float:
+    """The ECE of Platt-recalibrated predictions on trials each map was not fitted on:
+    a seeded split into ``folds`` parts, each part mapped by the fit on the others, the
+    ECE over all of them. NaN when a fold cannot be fitted (too few of either outcome)."""
+    p, y = _check(predicted, outcome)
+    parts = np.array_split(np.random.default_rng(seed).permutation(len(p)), folds)
+    q = np.empty_like(p)
+    for part in parts:
+        rest = np.setdiff1d(np.arange(len(p)), part)
+        try:
+            q[part] = Recalibration.fit(p[rest], y[rest])(p[part])
+        except ValueError:
+            return float("nan")
+    return expected_calibration_error(q, y, n_bins)

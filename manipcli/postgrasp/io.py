@@ -146,6 +146,13 @@ def load_model(path: Path | str, kind: str) -> tuple[dict, dict[str, np.ndarray]
     return meta, arrays
 
 
+def arrays_sha256(path: Path | str) -> str:
+    """The sha256 of a model folder's arrays as its ``model.json`` records it: the model's
+    identity (two fits with the same arrays are the same model). Read from a folder that
+    ``load_model`` accepted."""
+    return str(json.loads((Path(path) / JSON_NAME).read_text()).get("arrays_sha256", ""))
+
+
 def save_sensing(model, path: Path | str, *, input_hash: str, inputs=None, info=None) -> Path:
     """Save a fitted ``SensingModel``."""
     return save_model(

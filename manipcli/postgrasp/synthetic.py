@@ -109,7 +109,7 @@ def task_records(
     z = sample_readings(x, rng)
     out = []
     for i in range(n):
-        predicted = None
+        predicted = predicted_raw = None
         if policy == "perturb":
             eps = (rng.random(2) * 2 - 1) * np.array(perturb)
             p = canonical(x[i] + eps, "mobius")
@@ -117,6 +117,7 @@ def task_records(
             choice = predictor.predict(z[i])
             p = choice.p
             predicted = float(choice.probability)
+            predicted_raw = float(choice.raw_probability)
         eps = difference(p[None], x[i][None], "mobius")[0]
         prob = task_phi(eps[None])[0]
         if hidden:
@@ -133,14 +134,18 @@ def task_records(
                 "success": success,
                 "policy": policy,
                 "predicted": predicted,
+                "predicted_raw": predicted_raw,
                 "failure": None,
             }
         )
     return out
 
 
-def write_run(path: Path | str, command: str, records: list[dict], seed: int = 0) -> Path:
-    """Write ``records`` as the trials of a run file of ``command`` (through RunWriter)."""
+def write_run(
+    path: Path | str, command: str, records: list[dict], seed: int = 0, summary: dict | None = None
+) -> Path:
+    """Write ``records`` as the trials of a run file of ``command`` (through RunWriter);
+    ``summary``: more entries for its summary (what the command would return)."""
     from manipcli.runs.writer import RunWriter
 
     path = Path(path)
@@ -154,5 +159,6 @@ def write_run(path: Path | str, command: str, records: list[dict], seed: int = 0
     ) as w:
         for i, rec in enumerate(records):
             w.trial(i, rec)
-        w.finish(0, {"state": {"names": ["r", "theta"], "theta_period": math.pi}})
+        state = {"names": ["r", "theta"], "theta_period": math.pi}
+        w.finish(0, {"state": state, **(summary or {})})
     return path

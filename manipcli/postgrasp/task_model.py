@@ -29,6 +29,7 @@ import numpy as np
 import scipy.linalg
 from sklearn.base import BaseEstimator
 
+from manipcli.postgrasp.calibration import Recalibration
 from manipcli.postgrasp.gp import GaussianProcess, fit_gp
 
 CONDITIONS = ("none", "readings")
@@ -73,6 +74,10 @@ class TaskModel(BaseEstimator):
         conditioned)
     extent_ : (2,) float, the half-widths (Δr, Δθ) of the perturbation box
     mean_std_ : float, the average predictive std of φ over the box
+    calibration_ : Recalibration | None, the map of the predicted P(a_p = 1 | z) learnt by
+        `manip fit-task --calibrate` from predicted trials (None: the predictions as Eq. 6
+        gives them); it belongs to this model with one sensing model, whose arrays' sha256
+        the model folder records (``ActionPredictor.load`` checks it)
     n_trials_ : int
     success_rate_ : float
     """
@@ -157,6 +162,7 @@ class TaskModel(BaseEstimator):
         if not self.uses_readings_:
             self.n_readings_, self.std_z_ = 0, np.zeros((0, 0))
         self.extent_ = np.abs(eps).max(axis=0)
+        self.calibration_ = None
         self.n_trials_ = int(len(y))
         self.success_rate_ = float(y.mean())
         self.mean_std_ = float(self.predict_std(*self._std_queries()).mean())
@@ -278,6 +284,8 @@ class TaskModel(BaseEstimator):
         out["loo_loglik"] = np.asarray(getattr(self, "loo_loglik_", (math.nan, math.nan)))
         if self.conditioned:
             out.update(self.gp_eps_.to_arrays("phieps_"))
+        if getattr(self, "calibration_", None) is not None:
+            out["calibration"] = self.calibration_.to_array()
         out["summary"] = np.array([self.n_trials_, self.success_rate_, self.mean_std_], float)
         return out
 
@@ -308,6 +316,9 @@ class TaskModel(BaseEstimator):
             if model.gp_eps_.X.shape[1] != 2:
                 raise ValueError("the pooled φ GP must take 2-D perturbations")
         model.extent_ = np.asarray(arrays["extent"], dtype=float).reshape(2)
+        model.calibration_ = (
+            Recalibration.from_array(arrays["calibration"]) if "calibration" in arrays else None
+        )
         n, rate, std = np.asarray(arrays["summary"], dtype=float).reshape(3)
         model.n_trials_, model.success_rate_, model.mean_std_ = int(n), float(rate), float(std)
         return model

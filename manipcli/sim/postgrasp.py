@@ -327,7 +327,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
     """Grasp one object, choose p, execute the task's a_p, judge: ``manip collect task``.
 
     ``{"task", "held", "n_held", "attempts", "z", "x", "p", "eps", "success", "policy",
-    "predicted", "failure", "s", "height", "tilt"}`` (contract in
+    "predicted", "predicted_raw", "failure", "s", "height", "tilt"}`` (contract in
     docs/post-grasp.md). success is None when no single object could be grasped.
     """
     from manipcli.sim.bin_scene import refill
@@ -351,6 +351,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
         "success": None,
         "policy": policy,
         "predicted": None,
+        "predicted_raw": None,
         "failure": None,
         "s": None,
         "height": None,
@@ -398,6 +399,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
             p = canonical(np.asarray(choice.p, dtype=float))
             eps = difference(p, x)
             out["predicted"] = float(choice.probability)
+            out["predicted_raw"] = float(choice.raw_probability)
         else:
             p, eps = perturb(x, tuple(payload["perturb"]), rng)
         out["p"] = [float(v) for v in p]

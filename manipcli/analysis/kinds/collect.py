@@ -46,16 +46,27 @@ class CollectGrasps(TrialKind):
     config_section = "postgrasp."
 
 
-def _predicted_pairs(trials: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    """(predicted, outcome) of the judged trials that carry a predicted probability."""
-    p, y = [], []
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _predicted_pairs(trials: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(predicted, outcome, raw) of the judged trials that carry a predicted probability;
+    raw: their ``predicted_raw`` (before the task model's recalibration) when every one
+    records it and some differ from ``predicted``, else None."""
+    p, y, raw = [], [], []
     for t in trials:
         pred, ok = t.get("predicted"), _as_bool(t.get("success"))
-        number = isinstance(pred, (int, float)) and not isinstance(pred, bool)
-        if number and ok is not None and math.isfinite(pred):
+        if _number(pred) and ok is not None:
             p.append(float(pred))
             y.append(ok)
-    return np.asarray(p, dtype=float), np.asarray(y, dtype=float)
+            r = t.get("predicted_raw")
+            raw.append(float(r) if _number(r) else None)
+    if not raw or any(r is None for r in raw) or np.allclose(raw, p, rtol=0, atol=1e-12):
+        raw_arr = None
+    else:
+        raw_arr = np.asarray(raw, dtype=float)
+    return np.asarray(p, dtype=float), np.asarray(y, dtype=float), raw_arr
 
 
 def _clean(values) -> list:
@@ -146,6 +157,7 @@ class CollectTask(TrialKind):
                         ),
                     ),
                     f"{e['ece']:.3f}",
+                    "–" if e.get("ece_raw") is None else f"{e['ece_raw']:.3f}",
                     f"{e['ece_if_calibrated']:.3f}",
                 ]
             )
@@ -183,10 +195,14 @@ class CollectTask(TrialKind):
                     "mean predicted",
                     f"observed success [{level} {options.interval}]",
                     "ECE",
+                    "ECE before recalibration",
                     "ECE if calibrated",
                 ],
                 rows,
                 caption=f"ECE over {N_BINS} equal-width bins of predicted probability; "
+                "'before recalibration': the ECE of the same trials' raw predictions (Eq. 6) "
+                "when the task model was recalibrated (`fit-task --calibrate`), '–' when "
+                "not; "
                 "'if calibrated': the ECE sampling alone gives a perfectly calibrated "
                 "predictor with the same bins (binomial, at each bin's mean prediction)",
             ),
@@ -221,20 +237,24 @@ class CollectTask(TrialKind):
 
     def calibration(self, section: Section, options: Options) -> dict[str, dict[str, Any]]:
         """Calibration entries of the groups that hold predicted trials, keyed by task."""
+        from manipcli.postgrasp.calibration import expected_calibration_error as ece
+
         keys = [k for k in section.data.get("keys", []) if k != "policy"]
         found = []
         for g in section.groups:
-            p, y = _predicted_pairs(g.trials)
+            p, y, raw = _predicted_pairs(g.trials)
             if len(p):
-                found.append((g, p, y))
+                found.append((g, p, y, raw))
         if not found:
             return {}
-        varying = [k for k in keys if len({_fmt_value(g.label.get(k)) for g, _, _ in found}) > 1]
-        by_task = varying in ([], ["task"]) and all("task" in g.label for g, _, _ in found)
+        varying = [k for k in keys if len({_fmt_value(g.label.get(k)) for g, *_ in found}) > 1]
+        by_task = varying in ([], ["task"]) and all("task" in g.label for g, *_ in found)
         out: dict[str, dict[str, Any]] = {}
-        for g, p, y in found:
+        for g, p, y, raw in found:
             key = _fmt_value(g.label["task"]) if by_task else g.name(varying or keys)
             entry = calibration_entry(p, y, options)
+            # a recalibrated task model: the ECE its raw predictions (Eq. 6) would have had
+            entry["ece_raw"] = None if raw is None else float(ece(raw, y, N_BINS))
             out[key] = {"task": g.label.get("task"), "label": g.label, "name": key, **entry}
         return out
 
