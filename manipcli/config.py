@@ -135,6 +135,13 @@ class RecordGraspConfig(Section):
         "9x9x9",
         description="--goal-region map: errors tried per axis, NXxNYxNT (θ: 1 for C∞).",
     )
+    error_theta_max: float = Field(
+        0.6,
+        gt=0,
+        le=3.141592653589793,
+        description="--goal-region auto/map: the largest yaw error tried alone (rad; at most "
+        "half the symmetry period), e.g. 3.0 for a round body with a handle.",
+    )
 
 
 class WRTConfig(Section):

@@ -300,3 +300,24 @@ def test_goal_region_map_makes_the_tolerated_errors_the_region(manip, tmp_path, 
         manip("record-grasp", peg, "--hand", "parallel-jaw", "--goal-region", "map", *bad),
         "error_set_cells",
     )
+
+
+def test_error_theta_max_sets_how_far_the_yaw_sweep_goes(manip, tmp_path, peg):
+    from manipcli.config import RecordGraspConfig
+    from manipcli.grasps.tolerance import MAX_HALF
+
+    # the default is the search's own cap: regions measured without the key are unchanged
+    assert RecordGraspConfig().error_theta_max == MAX_HALF[2]
+    top = "0 0 0.15 3.14159 0 0"
+    r = manip("record-grasp", peg, "--hand", "parallel-jaw", "--grasp", top, "--verify", "--json")
+    assert r.returncode == 0 and r.json()["kept"], r
+    wide = ["--set", "record_grasp.error_theta_max=0.75"]  # under the C4 peg's π/4
+    r = manip(
+        "record-grasp", peg, "--hand", "parallel-jaw", "--goal-region", "auto", *wide, "--json"
+    )
+    assert r.returncode == 0, r
+    trials = read_run(tmp_path / r.json()["run"]).trials
+    yaw_alone = [abs(t["error"][2]) for t in trials if t["error"][0] == t["error"][1] == 0.0]
+    # the sweep's six steps reach 0.75 rad, in steps of 0.125
+    assert max(yaw_alone) == pytest.approx(0.75)
+    assert 0.125 in [round(v, 6) for v in yaw_alone]

@@ -98,7 +98,7 @@ def _measure_region(
     from pydantic import BaseModel
 
     from manipcli.executors.run import run_trials
-    from manipcli.grasps.tolerance import estimate_offset, measure_tolerance
+    from manipcli.grasps.tolerance import MAX_HALF, estimate_offset, measure_tolerance
     from manipcli.sim.verify import verify_grasp, verify_payload
 
     config = hand_obj.config
@@ -166,7 +166,8 @@ def _measure_region(
             )
         return [(bool(r["kept"]), r.get("reason"), r.get("error_seen")) for r in results]
 
-    tolerance = measure_tolerance(run, period)
+    max_half = (*MAX_HALF[:2], inv.config.record_grasp.error_theta_max)
+    tolerance = measure_tolerance(run, period, max_half=max_half)
     if error_set:
         import dataclasses
 
