@@ -59,8 +59,18 @@ for name in "${names[@]}"; do
            --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
     drill) manip record-grasp drill --hand barrett --grasp "0.02 0 0.235 3.14159 0 0" \
            --pregrasp-offset 0.15 --verify --runs-dir "$runs" -q ;;
+    # the mug and the cup pinched on their wall from above, opposite the mug's handle
+    # (F3 in the middle of the opening, F1/F2 outside; the mug's fingers pre-flexed 0.05
+    # rad, which centres the errors it holds): about 1.5 cm of error either way, and
+    # the mug at any yaw error (the map below); the body grasps around the 8.2 cm mug
+    # (0.1 cm of clearance) and the cup's sampled pinch tolerated 0.05-0.4 cm
     mug) manip record-grasp mug --hand barrett --grasp "0 0 0.14 3.14159 0 0" \
-           --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q ;;
+           --grasp "0 0 0.16 3.14159 0 1.5708" --verify --runs-dir "$runs" -q
+       manip record-grasp mug --hand barrett --grasp "-0.05 0 0.15 3.14159 0 -1.5708" \
+           --preshape "f1_prox=0.05,f1_dist=0.0167,f2_prox=0.05,f2_dist=0.0167,f3_prox=0.05,f3_dist=0.0167" \
+           --verify --runs-dir "$runs" -q ;;
+    cup) manip record-grasp cup --hand barrett --grasp "-0.0465 0 0.15 3.14159 0 -1.5708" \
+           --verify --runs-dir "$runs" -q ;;
     cooler) manip record-grasp cooler --hand barrett --grasp "0 0.02 0.29 1.5708 0 0" \
            --pregrasp-offset 0.25 --verify --runs-dir "$runs" -q ;;
     # the pitcher pinched on its side wall from above (F3 inside, F1/F2 outside), fingers
@@ -89,9 +99,15 @@ for name in "${names[@]}"; do
   # whose tolerated errors are no box (docs/tactile.md, "Goal regions"): the goal grasp
   # tried on a grid of errors, the set it holds becomes its region (~10 min each)
   case "$name" in
-    box|drill|teacup|pitcher)
+    box|cup|drill|teacup|pitcher)
       manip record-grasp "$name" --hand barrett --goal-region map --runs-dir "$runs" -q ;;
-    cooler|mug)
+    # the mug's wall pinch holds at yaw errors up to π (a round body, the handle on the far side
+    # from the pinch): yaw tried to 3 rad alone and over ±π on the grid (~8 min)
+    mug)
+      manip record-grasp mug --hand barrett --goal-region map \
+        --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells=9x9x13 \
+        --runs-dir "$runs" -q ;;
+    cooler)
       manip record-grasp "$name" --hand barrett --goal-region map \
         --set record_grasp.error_set_cells=7x7x7 --runs-dir "$runs" -q ;;
   esac
