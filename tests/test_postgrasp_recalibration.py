@@ -1,8 +1,8 @@
 """Recalibrating a task model's predictions from predicted trials (`fit-task --calibrate`).
 
 The predicted trials are synthetic: grasps, readings, actions and raw predictions from a
-predictor fitted on synthetic runs, and outcomes drawn from a known increasing function of
-the raw prediction, steeper than the identity (a predictor that ranks grasps but whose
+predictor fitted on synthetic runs, and outcomes drawn from a known increasing map of the
+raw prediction, steeper than the identity (a predictor that ranks grasps but whose
 probabilities are compressed, as the simulated tasks' are: docs/post-grasp.md).
 """
 
@@ -28,23 +28,22 @@ from manipcli.postgrasp.calibration import (
 from manipcli.postgrasp.io import arrays_sha256
 
 FAST = ["--set", "fit.gp_optimise=60", "--set", "fit.task_gp_optimise=120"]
-#: the outcomes' true map of the raw prediction: σ(TRUE_SLOPE · logit(p) + TRUE_SHIFT)
-TRUE_SLOPE, TRUE_SHIFT = 4.0, 1.0
+#: the outcomes' true map of the raw prediction (a, b, c of ``Recalibration``)
+TRUE_MAP = (4.0, 2.0, 1.0)
 
 
-def _logistic_data(n: int, slope: float, intercept: float, seed: int):
+def _beta_data(n: int, abc: tuple[float, float, float], seed: int):
+    """Predictions uniform in [0.02, 0.98], outcomes from the beta map ``abc`` of them."""
     rng = np.random.default_rng(seed)
     p = rng.uniform(0.02, 0.98, n)
-    t = slope * np.log(p / (1 - p)) + intercept
-    y = rng.random(n) < 1 / (1 + np.exp(-t))
+    y = rng.random(n) < Recalibration(*abc)(p)
     return p, y
 
 
-def test_platt_fit_recovers_a_known_map_and_keeps_the_order():
-    p, y = _logistic_data(20000, 2.0, -0.7, seed=1)
+def test_fit_recovers_a_known_map_and_keeps_the_order():
+    p, y = _beta_data(20000, (3.0, 1.0, 0.5), seed=1)
     recal = Recalibration.fit(p, y)
-    assert recal.slope == pytest.approx(2.0, abs=0.1)
-    assert recal.intercept == pytest.approx(-0.7, abs=0.08)
+    assert recal.to_array() == pytest.approx([3.0, 1.0, 0.5], abs=0.15)
     q = recal(p)
     assert np.all(np.diff(q[np.argsort(p)]) >= 0)  # increasing: no ranking changes
     assert expected_calibration_error(p, y) > 0.08  # the raw predictions are off
@@ -52,16 +51,29 @@ def test_platt_fit_recovers_a_known_map_and_keeps_the_order():
     # judged on trials it was not fitted on, the map does as well
     assert crossfit_ece(p, y, seed=3) < 0.02
     assert Recalibration.from_array(recal.to_array()) == recal
+    # Platt scaling is the case a = b: such data give a ≈ b
+    p, y = _beta_data(200_000, (2.0, 2.0, -0.7), seed=4)
+    a, b, _ = Recalibration.fit(p, y).to_array()
+    assert a == pytest.approx(b, abs=0.15) and a == pytest.approx(2.0, abs=0.15)
 
 
-def test_platt_fit_refuses_what_no_increasing_map_fits():
-    p, y = _logistic_data(500, -1.5, 0.0, seed=2)  # higher predictions succeed less
+def test_fit_keeps_the_map_increasing_or_refuses():
+    # outcomes that fall with the prediction at the high end: the coefficient that would
+    # make the map decrease is fixed at 0
+    p, y = _beta_data(5000, (2.0, 0.0, 0.0), seed=5)
+    y = np.where(p > 0.9, False, y)
+    recal = Recalibration.fit(p, y)
+    assert recal.a >= 0 and recal.b >= 0
+    assert np.all(np.diff(recal(np.linspace(0.01, 0.99, 99))) > 0)
+    rng = np.random.default_rng(2)
+    p = rng.uniform(0.02, 0.98, 500)
+    y = rng.random(500) < 1 - p  # higher predictions succeed less
     with pytest.raises(ValueError, match="do not rank"):
         Recalibration.fit(p, y)
     with pytest.raises(ValueError, match="both successes and failures"):
         Recalibration.fit(p, np.ones_like(p, dtype=bool))
-    with pytest.raises(ValueError, match="positive slope"):
-        Recalibration.from_array([0.0, 1.0])
+    with pytest.raises(ValueError, match="a, b ≥ 0"):
+        Recalibration.from_array([-1.0, 1.0, 0.0])
 
 
 def _manip_in(cwd: Path, *args: str) -> subprocess.CompletedProcess:
@@ -91,9 +103,9 @@ def fitted(tmp_path_factory):
 def _predicted_run(d: Path, name: str, predictor, n: int, seed: int, task_model: Path) -> Path:
     rng = np.random.default_rng(seed)
     records = syn.task_records(n, rng, task="place", policy="predicted", predictor=predictor)
+    truth = Recalibration(*TRUE_MAP)
     for rec in records:
-        t = np.log(rec["predicted_raw"] / (1 - rec["predicted_raw"]))
-        rec["success"] = bool(rng.random() < 1 / (1 + np.exp(-(TRUE_SLOPE * t + TRUE_SHIFT))))
+        rec["success"] = bool(rng.random() < truth(rec["predicted_raw"]))
     summary = {
         "task": "place",
         "policy": "predicted",
@@ -101,6 +113,12 @@ def _predicted_run(d: Path, name: str, predictor, n: int, seed: int, task_model:
         "task_model_sha256": arrays_sha256(task_model),
     }
     return syn.write_run(d / name, "collect-task", records, seed=seed, summary=summary)
+
+
+def _raw(records_path: Path) -> np.ndarray:
+    from manipcli.runs.reader import read_run
+
+    return np.array([t["predicted_raw"] for t in read_run(records_path).trials if t["held"]])
 
 
 def _ece(records_path: Path, field: str) -> float:
@@ -121,7 +139,9 @@ def test_calibrate_maps_the_predictions_and_keeps_the_actions(manip, fitted):
     assert r.returncode == 0, r
     out = r.json()
     assert out["model"] == str(d / "m" / "t-calibrated") and out["trials"] > 300
-    assert out["slope"] == pytest.approx(TRUE_SLOPE, rel=0.35)
+    # the fitted map is close to the true one where the predictions lie
+    qs = np.quantile(_raw(d / "cal.mcap"), [0.1, 0.5, 0.9])
+    assert Recalibration(*out["map"])(qs) == pytest.approx(Recalibration(*TRUE_MAP)(qs), abs=0.1)
     assert out["ece_crossfit"] < out["ece_raw"] / 2
 
     cal = ActionPredictor.load(d / "m" / "s", d / "m" / "t-calibrated")

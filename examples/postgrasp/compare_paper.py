@@ -89,21 +89,22 @@ def recalibration(models: str) -> list[str]:
         cross = c.get("ece_crossfit")
         rows.append(
             f"| {task} | {c['trials']} | {c['mean_predicted_raw']:.3f} | "
-            f"{100 * c['success_rate']:.1f}% | {c['slope']:.3f} | {c['intercept']:.3f} | "
+            f"{100 * c['success_rate']:.1f}% | " + " | ".join(f"{v:.3f}" for v in c["map"]) + " | "
             f"{c['ece_raw']:.3f} | {'–' if cross is None else f'{cross:.3f}'} |"
         )
     if not rows:
         return []
     return [
         "## Recalibration\n",
-        "The map P ↦ σ(a · logit P + b) of each task model's raw predictions (Eq. 6) onto the "
+        "The map P ↦ σ(a ln P − b ln(1 − P) + c) (beta calibration) of each task model's "
+        "raw predictions (Eq. 6) onto the "
         "outcomes of predicted trials of its own (`manip fit-task --calibrate`; grasps "
         "other than the validation's), which the validation above applies: the same "
         "actions, calibrated probabilities. ECE cross-fitted: the map fitted on one half "
         "of these trials, judged on the other.\n",
-        "| task | trials | mean raw prediction | observed | slope a | intercept b | ECE raw "
+        "| task | trials | mean raw prediction | observed | a | b | c | ECE raw "
         "| ECE cross-fitted |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
         *rows,
         "",
     ]

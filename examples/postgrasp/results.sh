@@ -19,7 +19,7 @@
 # 5. recalibration per task (a deviation from the paper, docs/post-grasp.md,
 #    *Calibration*): `collect task --policy predicted` with the fitted models, CALIBRATION
 #    trials (default VALIDATION), then `fit-task --calibrate`: the increasing map of their
-#    raw predictions onto their outcomes (Platt scaling), saved as models/task-T-calibrated;
+#    raw predictions onto their outcomes (beta calibration), saved as models/task-T-calibrated;
 # 6. `collect task --policy predicted` per task with the recalibrated model: VALIDATION
 #    trials each on grasps of their own, the best action from the finger encoders alone
 #    (the same action the raw model chooses), with its predicted probability (calibrated)

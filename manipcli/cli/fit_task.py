@@ -19,7 +19,7 @@ app = typer.Typer()
     "average predictive standard deviation against the number of trials (the paper's "
     "stopping criterion). Saves a versioned model folder. With --calibrate MODEL, the RUNs "
     "are `collect task --policy predicted` runs made with MODEL instead, and the map of "
-    "MODEL's predicted probabilities onto their outcomes (Platt scaling) is saved with a "
+    "MODEL's predicted probabilities onto their outcomes (beta calibration) is saved with a "
     "copy of it.",
 )
 def fit_task(
@@ -168,7 +168,8 @@ def fit_task(
 
 
 def _recalibrate(inv: Invocation, runs: list[Path], task: str, model_path: Path, out) -> dict:
-    """``fit-task --calibrate``: Platt scaling of a task model's predicted probabilities.
+    """``fit-task --calibrate``: beta calibration of a task model's predicted probabilities
+    (``Recalibration``).
 
     The runs must be `collect task --policy predicted` runs of this task made with this very
     model (its arrays' sha256, recorded in each run's summary) and one sensing model, so
@@ -239,8 +240,7 @@ def _recalibrate(inv: Invocation, runs: list[Path], task: str, model_path: Path,
         "trials": int(len(y)),
         "success_rate": round(float(y.mean()), 6),
         "mean_predicted_raw": round(float(p.mean()), 6),
-        "slope": round(recal.slope, 6),
-        "intercept": round(recal.intercept, 6),
+        "map": [round(float(v), 6) for v in recal.to_array()],
         "ece_raw": round(expected_calibration_error(p, y), 6),
         "ece_fitted": round(expected_calibration_error(recal(p), y), 6),
         "ece_crossfit": crossfit_ece(p, y, seed=inv.seed),
@@ -267,11 +267,10 @@ def _recalibrate(inv: Invocation, runs: list[Path], task: str, model_path: Path,
     )
     inv.artifact(out_path)
     table = Table(title=f"recalibration of task model '{task}' ({len(y)} predicted trials)")
-    for name in ("slope", "intercept", "ECE raw", "ECE fitted", "ECE cross-fitted"):
+    for name in ("a", "b", "c", "ECE raw", "ECE fitted", "ECE cross-fitted"):
         table.add_column(name, justify="right")
     table.add_row(
-        f"{recal.slope:.3f}",
-        f"{recal.intercept:.3f}",
+        *(f"{v:.3f}" for v in recal.to_array()),
         f"{figures['ece_raw']:.3f}",
         f"{figures['ece_fitted']:.3f}",
         "–" if cross != cross else f"{cross:.3f}",

@@ -21,7 +21,7 @@ kernel matrix is computed once and a grasp costs one matrix-vector product and t
 FFTs.
 
 A task model recalibrated by `manip fit-task --calibrate` maps every P(a_p = 1 | z) by its
-increasing ``Recalibration`` (Platt scaling learnt from predicted trials): the best action
+increasing ``Recalibration`` (beta calibration learnt from predicted trials): the best action
 is the same, its probability the calibrated one (``ActionChoice.raw_probability`` keeps
 Eq. 6's).
 """

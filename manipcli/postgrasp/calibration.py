@@ -8,8 +8,8 @@ Pure functions of (predicted probability, outcome) arrays, for ``manip analyse``
 - ``expected_calibration_error``: Σ_b (n_b / n) |observed_b - predicted_b|;
 - ``threshold_curve``: executing only grasps predicted at or above a rising threshold,
   the success rate among the kept against the fraction kept: Fig. 6 bottom;
-- ``Recalibration``: a monotone map of predicted probabilities learnt from predicted
-  trials with known outcomes (Platt scaling, `manip fit-task --calibrate`), and
+- ``Recalibration``: an increasing map of predicted probabilities learnt from predicted
+  trials with known outcomes (beta calibration, `manip fit-task --calibrate`), and
   ``crossfit_ece``, the ECE such a map reaches on trials it was not fitted on.
 """
 
@@ -154,72 +154,88 @@ def summary(predicted, outcome, n_bins: int = 10) -> dict:
 LOGIT_EPS = 1e-4
 
 
-def _logit(p: np.ndarray) -> np.ndarray:
-    p = np.clip(np.asarray(p, dtype=float), LOGIT_EPS, 1 - LOGIT_EPS)
-    return np.log(p) - np.log1p(-p)
+def _features(p) -> np.ndarray:
+    """(n, 3) for p (n,): ln p, -ln(1 - p), 1 (p clipped to [LOGIT_EPS, 1 - LOGIT_EPS])."""
+    p = np.clip(np.asarray(p, dtype=float).ravel(), LOGIT_EPS, 1 - LOGIT_EPS)
+    return np.stack([np.log(p), -np.log1p(-p), np.ones_like(p)], axis=1)
 
 
-def _logistic_fit(t: np.ndarray, y: np.ndarray, iterations: int = 100) -> tuple[float, float]:
-    """Maximum-likelihood (a, b) of P(y = 1) = σ(a t + b), by Newton's method on the
+def _logistic_fit(X: np.ndarray, y: np.ndarray, iterations: int = 100) -> np.ndarray:
+    """Maximum-likelihood w of P(y = 1) = σ(X w), by Newton's method on the
     log-likelihood (concave; a tiny ridge keeps separable data finite)."""
-    X = np.stack([t, np.ones_like(t)], axis=1)
-    w = np.zeros(2)
+    w = np.zeros(X.shape[1])
+    ridge = 1e-6 * np.eye(X.shape[1])
     for _ in range(iterations):
         q = 1.0 / (1.0 + np.exp(-(X @ w)))
-        grad = X.T @ (y - q) - 1e-6 * w
-        hess = (X * (q * (1 - q))[:, None]).T @ X + 1e-6 * np.eye(2)
+        grad = X.T @ (y - q) - ridge @ w
+        hess = (X * (q * (1 - q))[:, None]).T @ X + ridge
         step = np.linalg.solve(hess, grad)
         w += step
         if np.max(np.abs(step)) < 1e-10:
             break
-    return float(w[0]), float(w[1])
+    return w
 
 
 @dataclass(frozen=True)
 class Recalibration:
-    """P ↦ σ(slope · logit(P) + intercept): Platt scaling of predicted probabilities.
+    """P ↦ σ(a ln P − b ln(1 − P) + c): beta calibration of predicted probabilities
+    (Kull, Silva Filho and Flach, AISTATS 2017).
 
-    Fitted by maximum likelihood (logistic regression of the outcomes on the logit of the
-    predictions, unpenalised) on trials of the policy it is to correct: grasps, actions
-    chosen and outcomes as the validation will have them. With slope > 0 the map is
-    strictly increasing, so it changes no ranking: the best action of every grasp and the
-    grasps kept by a threshold on the raw prediction stay the same.
+    Platt scaling, σ(s · logit P + c), is its case a = b = s; a ≠ b lets the map bend
+    differently at the low and the high end (seen on the drop task: predictions from 0.4
+    to 0.5 succeed 79 %, those under 0.1 3 %, which no single slope in logit fits: Platt's
+    cross-fitted ECE 0.070 against 0.049). Fitted by maximum likelihood (logistic
+    regression of the outcomes on ln P and −ln(1 − P), unpenalised) on trials of the policy
+    it is to correct: grasps, actions chosen and outcomes as the validation will have
+    them. With a, b ≥ 0, not both 0 (a coefficient the fit makes negative is fixed at 0
+    and the rest refitted, as Kull et al. do), the map is strictly increasing, so it
+    changes no ranking: the best action of every grasp and the grasps kept by a threshold
+    on the raw prediction stay the same.
     """
 
-    slope: float
-    intercept: float
+    a: float
+    b: float
+    c: float
 
     def __call__(self, predicted) -> np.ndarray:
-        t = self.slope * _logit(predicted) + self.intercept
+        """The map, elementwise (any shape; a scalar gives a 0-d array)."""
+        p = np.clip(np.asarray(predicted, dtype=float), LOGIT_EPS, 1 - LOGIT_EPS)
+        t = self.a * np.log(p) - self.b * np.log1p(-p) + self.c
         return 1.0 / (1.0 + np.exp(-t))
 
     @classmethod
     def fit(cls, predicted, outcome) -> Recalibration:
         """The maximum-likelihood map; ``ValueError`` if the outcomes are all alike or the
-        predictions do not rank them (slope ≤ 0: no increasing map fits)."""
+        predictions do not rank them (no increasing map fits)."""
         p, y = _check(predicted, outcome)
         if len(y) < 2 or y.min() == y.max():
             raise ValueError("calibration needs both successes and failures")
-        slope, intercept = _logistic_fit(_logit(p), y)
-        if not slope > 0:
-            raise ValueError(
-                f"the predictions do not rank the outcomes (fitted slope {slope:.3g} ≤ 0)"
-            )
-        return cls(slope, intercept)
+        X = _features(p)
+        free = [0, 1, 2]
+        while True:
+            w = np.zeros(3)
+            w[free] = _logistic_fit(X[:, free], y)
+            negative = [i for i in free[:-1] if w[i] < 0]
+            if not negative:
+                break
+            free.remove(min(negative, key=lambda i: w[i]))
+        if not (w[0] > 0 or w[1] > 0):
+            raise ValueError("the predictions do not rank the outcomes (no increasing map fits)")
+        return cls(*(float(v) for v in w))
 
     def to_array(self) -> np.ndarray:
-        return np.array([self.slope, self.intercept], dtype=float)
+        return np.array([self.a, self.b, self.c], dtype=float)
 
     @classmethod
-    def from_array(cls, a) -> Recalibration:
-        slope, intercept = (float(v) for v in np.asarray(a, dtype=float).reshape(2))
-        if not (slope > 0 and math.isfinite(intercept)):
-            raise ValueError("a recalibration needs a positive slope and a finite intercept")
-        return cls(slope, intercept)
+    def from_array(cls, values) -> Recalibration:
+        a, b, c = (float(v) for v in np.asarray(values, dtype=float).reshape(3))
+        if not (a >= 0 and b >= 0 and a + b > 0 and math.isfinite(a + b + c)):
+            raise ValueError("a recalibration needs a, b ≥ 0, not both 0, and finite values")
+        return cls(a, b, c)
 
 
 def crossfit_ece(predicted, outcome, folds: int = 2, seed: int = 0, n_bins: int = 10) -> float:
-    """The ECE of Platt-recalibrated predictions on trials each map was not fitted on:
+    """The ECE of recalibrated predictions on trials each map was not fitted on:
     a seeded split into ``folds`` parts, each part mapped by the fit on the others, the
     ECE over all of them. NaN when a fold cannot be fitted (too few of either outcome)."""
     p, y = _check(predicted, outcome)
