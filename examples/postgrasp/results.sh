@@ -47,7 +47,9 @@
 # longer (the 2026-12-17 smoke runs, 400 80 40 2, took 33-35 minutes). TRIALS and
 # VALIDATION count task trials: the judged ones (a marker held) are ~92 % of them. GRASPS
 # counts blind grasps: 2,000 give ~470 held (x, z) pairs, where the paper's Fig. 3 has
-# 2,000 pairs; GRASPS=8600 matches that (about 10 more minutes).
+# 2,000 pairs; GRASPS=8600 matches that (about 10 more minutes). The recalibration step
+# adds 3 x CALIBRATION predicted trials (3 min each 500 quiet) and three fits of a second
+# each: about 44 minutes quiet in all (2026-12-18 it took 80 minutes beside another job).
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 grasps="${1:-2000}"
