@@ -149,20 +149,22 @@ def summary(predicted, outcome, n_bins: int = 10) -> dict:
     }
 
 
-#: predictions are clipped to [EPS, 1 - EPS] before the logit (Eq. 6 gives exact zeros
-#: for actions whose every state lies outside φ's box)
-LOGIT_EPS = 1e-4
+#: predictions are clipped to [CLIP_EPS, 1 - CLIP_EPS] before their logarithms (Eq. 6
+#: gives exact zeros for actions whose every state lies outside φ's box)
+CLIP_EPS = 1e-4
 
 
 def _features(p) -> np.ndarray:
-    """(n, 3) for p (n,): ln p, -ln(1 - p), 1 (p clipped to [LOGIT_EPS, 1 - LOGIT_EPS])."""
-    p = np.clip(np.asarray(p, dtype=float).ravel(), LOGIT_EPS, 1 - LOGIT_EPS)
-    return np.stack([np.log(p), -np.log1p(-p), np.ones_like(p)], axis=1)
+    """(..., 3) for p (...): ln p, -ln(1 - p), 1, p clipped to [CLIP_EPS, 1 - CLIP_EPS]."""
+    p = np.clip(np.asarray(p, dtype=float), CLIP_EPS, 1 - CLIP_EPS)
+    return np.stack([np.log(p), -np.log1p(-p), np.ones_like(p)], axis=-1)
 
 
 def _logistic_fit(X: np.ndarray, y: np.ndarray, iterations: int = 100) -> np.ndarray:
     """Maximum-likelihood w of P(y = 1) = σ(X w), by Newton's method on the
-    log-likelihood (concave; a tiny ridge keeps separable data finite)."""
+    log-likelihood (concave; a tiny ridge keeps separable data finite). Three parameters
+    at most: a few lines, deterministic, and free of scikit-learn's changing spelling of
+    "no penalty" (``penalty=None`` is deprecated from 1.8)."""
     w = np.zeros(X.shape[1])
     ridge = 1e-6 * np.eye(X.shape[1])
     for _ in range(iterations):
@@ -199,9 +201,7 @@ class Recalibration:
 
     def __call__(self, predicted) -> np.ndarray:
         """The map, elementwise (any shape; a scalar gives a 0-d array)."""
-        p = np.clip(np.asarray(predicted, dtype=float), LOGIT_EPS, 1 - LOGIT_EPS)
-        t = self.a * np.log(p) - self.b * np.log1p(-p) + self.c
-        return 1.0 / (1.0 + np.exp(-t))
+        return 1.0 / (1.0 + np.exp(-(_features(predicted) @ self.to_array())))
 
     @classmethod
     def fit(cls, predicted, outcome) -> Recalibration:
