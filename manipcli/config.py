@@ -347,6 +347,12 @@ class FitConfig(Section):
         "readings z, φ(ε; z) (success depends on the grasp, not only on ε: "
         "docs/post-grasp.md); 'none' the paper's φ(ε).",
     )
+    task_axes: Literal["auto", "paper"] = Field(
+        "auto",
+        description="Axes of ε in the φ GP: 'auto' the principal axes of the successful "
+        "trials' perturbations when they predict the held-out outcomes better (a band of "
+        "success lying across the paper's axes: docs/post-grasp.md), 'paper' (ε_r, ε_θ).",
+    )
     gp_max_train: int = Field(1500, ge=10, description="At most this many points per GP solve.")
     variance_floor: float = Field(
         0.01, gt=0, description="σ² floor as a fraction of a sensor's mean squared residual."

@@ -142,7 +142,13 @@ def test_calibrate_maps_the_predictions_and_keeps_the_actions(manip, fitted):
     # the fitted map is close to the true one where the predictions lie
     qs = np.quantile(_raw(d / "cal.mcap"), [0.1, 0.5, 0.9])
     assert Recalibration(*out["map"])(qs) == pytest.approx(Recalibration(*TRUE_MAP)(qs), abs=0.1)
-    assert out["ece_crossfit"] < out["ece_raw"] / 2
+    # on trials it was not fitted on, the map is about as calibrated as sampling allows:
+    # the ECE of outcomes drawn from the true map at the same predictions
+    truth = Recalibration(*TRUE_MAP)(_raw(d / "cal.mcap"))
+    rng = np.random.default_rng(3)
+    floor = np.mean([expected_calibration_error(truth, rng.random(len(truth)) < truth)
+                     for _ in range(200)])  # fmt: skip
+    assert out["ece_crossfit"] < min(out["ece_raw"], floor + 0.02), (out, floor)
 
     cal = ActionPredictor.load(d / "m" / "s", d / "m" / "t-calibrated")
     rng = np.random.default_rng(9)

@@ -412,3 +412,58 @@ def test_conditioned_predictor_chooses_by_pooled_phi_and_scores_with_phi_of_read
         np.testing.assert_allclose(choice.p, ap.grid_p[k])
         assert choice.probability == pytest.approx(ap.action_probabilities(z).ravel()[k])
         np.testing.assert_allclose(choice.grid_prob, ap.action_probabilities(z).ravel())
+
+
+# -- ε axes turned to a band of success -----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def band_task():
+    """Perturbed trials succeeding along a narrow band across ε's axes (drop's shape), and
+    φ fitted on the paper's axes and with the axes left to the fit, with and without the
+    readings."""
+    rng = np.random.default_rng(31)
+    recs = syn.task_records(600, rng, perturb=(0.02, 0.5), hidden=True, band=True)
+    eps = np.array([r["eps"] for r in recs])
+    y = np.array([r["success"] for r in recs])
+    z = np.array([r["z"] for r in recs])
+    kw = {"n_optimise": 250, "random_state": 4}
+    paper = TaskModel(axes="paper", **kw).fit(eps, y)
+    auto = TaskModel(**kw).fit(eps, y)
+    cond = TaskModel(condition="readings", **kw).fit(eps, y, z)
+    return paper, auto, cond, float(syn.grasp_quality(z).mean())
+
+
+def test_turned_axes_fit_a_band_across_the_paper_axes(band_task):
+    paper, auto, _, quality = band_task
+    np.testing.assert_array_equal(paper.eps_basis_, np.eye(2))
+    # the fit turned the axes, because that predicted the outcomes better
+    assert not np.allclose(auto.eps_basis_, np.diag(np.diag(auto.eps_basis_)))
+    assert auto.loo_loglik_[0] > paper.loo_loglik_[0]
+    # and it is nearer the true φ, most of all on the band's crest where actions land
+    g = auto.box_grid()
+    truth = syn.task_phi(g, band=True) * quality  # the pooled φ: the quality averaged
+    err_auto = np.abs(auto.predict(g) - truth).mean()
+    err_paper = np.abs(paper.predict(g) - truth).mean()
+    assert err_auto < 0.8 * err_paper, (err_auto, err_paper)
+    crest = np.array([[-syn.BAND_REACH * t, t] for t in (-0.3, 0.0, 0.3)])
+    assert np.all(auto.predict(crest) > paper.predict(crest))
+
+
+def test_turned_axes_round_trip_and_drive_the_predictor(sensing, band_task, tmp_path):
+    model, _, Zt = sensing
+    cond = band_task[2]
+    assert not np.allclose(cond.eps_basis_, np.eye(2)) and cond.conditioned
+    save_task(cond, tmp_path / "t", input_hash="0" * 64)
+    back, _ = load_task(tmp_path / "t")
+    np.testing.assert_array_equal(back.eps_basis_, cond.eps_basis_)
+    eps = np.array([[0.0, 0.0], [-0.012, 0.3]])
+    np.testing.assert_allclose(back.predict(eps, Zt[0]), cond.predict(eps, Zt[0]), atol=1e-12)
+    np.testing.assert_allclose(back.predict_pooled(eps), cond.predict_pooled(eps), atol=1e-12)
+    # the predictor's factorised kernel applies the same turn as predict
+    ap = ActionPredictor(model, back)
+    grid = ap.phi_grid_for(Zt[1])
+    direct = back.predict(ap.eps_grid.reshape(-1, 2), Zt[1]).reshape(grid.shape)
+    np.testing.assert_allclose(grid, direct, atol=1e-12)
+    pooled = back.predict_pooled(ap.eps_grid.reshape(-1, 2)).reshape(grid.shape)
+    np.testing.assert_allclose(ap.phi_grid, pooled, atol=1e-12)

@@ -102,6 +102,7 @@ def fit_task(
         n_optimise=cfg.task_gp_optimise,
         max_train=cfg.gp_max_train,
         condition=cfg.task_condition,
+        axes=cfg.task_axes,
         random_state=inv.seed,
     ).fit(eps, y, z)
     fit_seconds = time.perf_counter() - started
@@ -122,6 +123,7 @@ def fit_task(
         "mean_std": model.mean_std_,
         "condition": model.condition,
         "uses_readings": model.conditioned,
+        "eps_basis": model.eps_basis_.tolist(),
         "loo_loglik": loo,
         "std_curve": curve,
         "fit_seconds": round(fit_seconds, 3),
@@ -159,6 +161,7 @@ def fit_task(
         "phi_at_zero": round(model.phi_at_zero(), 6),
         "condition": model.condition,
         "uses_readings": model.conditioned,
+        "eps_basis": model.eps_basis_.tolist(),
         "loo_loglik": loo,
         "extent": [round(float(e), 6) for e in model.extent_],
         "mean_std": round(model.mean_std_, 6),

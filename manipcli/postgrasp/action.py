@@ -96,7 +96,7 @@ class ActionPredictor:
         points, n the GP's training points; and the box mask."""
         gp = task.gp_
         eps = self.eps_grid.reshape(-1, 2)
-        A = (eps - gp.feat_mean[:2]) / gp.feat_scale[:2] / gp.length_scale[:2]
+        A = (eps @ task.eps_basis_ - gp.feat_mean[:2]) / gp.feat_scale[:2] / gp.length_scale[:2]
         B = gp.X[:, :2] / gp.length_scale[:2]
         d2 = (A**2).sum(1)[:, None] + (B**2).sum(1)[None, :] - 2 * A @ B.T
         k = gp.constant * np.exp(-0.5 * np.maximum(d2, 0.0))

@@ -26,6 +26,9 @@ CLUSTERS = (
 FINGER_ANGLES = (0.0, 2 * math.pi / 3, 4 * math.pi / 3)
 QUALITY_CENTRE, QUALITY_WIDTH = 0.6, 0.06  # rad: grasp_quality's logistic in z_0
 TASK_WIDTH = (0.006, 0.15)  # (m, rad): φ(ε) = 0.95 exp(-½ |ε / width|²)
+#: ``band=True``: success along ε_r = -BAND_REACH ε_θ (an offset and a tilt that cancel at
+#: an end BAND_REACH below the hand, as drop's do), TASK_WIDTH[0] across, BAND_LENGTH along
+BAND_REACH, BAND_LENGTH = 0.04, 0.5  # m/rad, rad
 
 
 def sample_states(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -57,9 +60,14 @@ def sample_readings(x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return sensor_mean(x) + sensor_std(x) * rng.normal(size=(len(x), 3))
 
 
-def task_phi(eps: np.ndarray) -> np.ndarray:
-    """The true φ(ε) = P(success | ε): (n, 2) → (n,)."""
-    e = np.asarray(eps, dtype=float) / np.array(TASK_WIDTH)
+def task_phi(eps: np.ndarray, band: bool = False) -> np.ndarray:
+    """The true φ(ε) = P(success | ε): (n, 2) → (n,); ``band``: a narrow band across the
+    axes of ε (``BAND_REACH``) instead of a bump along them."""
+    eps = np.asarray(eps, dtype=float)
+    if band:
+        across = (eps[..., 0] + BAND_REACH * eps[..., 1]) / TASK_WIDTH[0]
+        return 0.95 * np.exp(-0.5 * (across**2 + (eps[..., 1] / BAND_LENGTH) ** 2))
+    e = eps / np.array(TASK_WIDTH)
     return 0.95 * np.exp(-0.5 * (e**2).sum(-1))
 
 
@@ -97,10 +105,11 @@ def task_records(
     policy: str = "perturb",
     predictor=None,
     hidden: bool = False,
+    band: bool = False,
 ) -> list[dict]:
     """Records of a "collect-task" run: p = x + ε, ε uniform in ±perturb, success ~ φ(ε)
     (``hidden``: φ(ε) · ``grasp_quality``, success depends on the grasp through more than
-    ε).
+    ε; ``band``: ``task_phi``'s band).
 
     With ``policy="predicted"`` the action is the ``predictor``'s best one
     (an ``ActionPredictor``), and its probability is recorded.
@@ -119,7 +128,7 @@ def task_records(
             predicted = float(choice.probability)
             predicted_raw = float(choice.raw_probability)
         eps = difference(p[None], x[i][None], "mobius")[0]
-        prob = task_phi(eps[None])[0]
+        prob = task_phi(eps[None], band)[0]
         if hidden:
             prob *= grasp_quality(z[i][None])[0]
         success = bool(rng.random() < prob)

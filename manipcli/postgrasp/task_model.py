@@ -19,6 +19,16 @@ grasps caps every prediction at that average's φ(0) while the grasps the sensor
 out succeed far more often (docs/post-grasp.md, *Calibration*). Because ε is drawn
 independently of the grasp, the perturbed trials identify P(success | ε, z) directly;
 ``condition="none"`` is the paper's φ(ε).
+
+``axes="auto"`` (the default, a deviation from the paper): the GP's ε features are ε in the
+principal axes of the successful trials' (standardised) perturbations, when the pooled φ
+predicts the held-out outcomes better so (leave-one-out); otherwise the paper's (ε_r, ε_θ).
+The kernel's length scales are per feature (ARD), so on the paper's axes a narrow band of
+success lying across them can only be fitted by short length scales in both, which the
+data cannot support, and the GP flattens its peak: drop succeeds along ε_r ≈ -ℓ ε_θ (an
+offset and a tilt of the marker cancel at its lower end, ℓ its reach below the hand), and
+on the paper's axes its φ(ε; z) stopped at 0.55 for grasps that succeed 86% of the time
+(docs/post-grasp.md, *Calibration*). ``eps_basis_`` holds the map, ε features = ε @ basis.
 """
 
 from __future__ import annotations
@@ -33,6 +43,7 @@ from manipcli.postgrasp.calibration import Recalibration
 from manipcli.postgrasp.gp import GaussianProcess, fit_gp
 
 CONDITIONS = ("none", "readings")
+AXES = ("auto", "paper")
 #: fewest training readings over which the predictive std and φ(0) of a model conditioned
 #: on the readings are averaged (seeded subsample, stored with the model)
 STD_READINGS = 12
@@ -50,6 +61,27 @@ def _loo_loglik(gp: GaussianProcess, y: np.ndarray) -> float:
     return float(np.mean(t * np.log(p) + (1 - t) * np.log(1 - p)))
 
 
+def principal_axes(eps: np.ndarray, success: np.ndarray) -> np.ndarray | None:
+    """(2, 2) map of ε to its coordinates along the principal axes of the successful
+    trials' perturbations, each axis of ε first scaled by its std over all trials; None
+    when fewer than 3 trials succeeded or failed (nothing to orient by).
+
+    The columns are the eigenvectors of the successes' second moment about ε = 0 (where
+    an action meant for the true state lands), ordered by eigenvalue; each is signed so
+    that its largest entry is positive (a deterministic choice)."""
+    eps = np.asarray(eps, dtype=float)
+    ok = np.asarray(success, dtype=bool)
+    if ok.sum() < 3 or (~ok).sum() < 3:
+        return None
+    scale = eps.std(axis=0)
+    if np.any(scale < 1e-12):
+        return None
+    e = eps[ok] / scale
+    _, vec = np.linalg.eigh(e.T @ e / len(e))
+    vec = vec * np.where(vec[np.argmax(np.abs(vec), axis=0), [0, 1]] < 0, -1.0, 1.0)
+    return np.diag(1.0 / scale) @ vec
+
+
 class TaskModel(BaseEstimator):
     """φ(ε) by GP regression of the Bernoulli parameter.
 
@@ -61,11 +93,16 @@ class TaskModel(BaseEstimator):
     restarts : extra hyperparameter optimisations from seeded random starts
     condition : "readings" | "none": φ(ε; z) over (ε, the sensor readings z), or the
         paper's φ(ε) (module docstring)
+    axes : "auto" | "paper": the ε features in the principal axes of the successes when
+        that predicts better (leave-one-out), or always the paper's (module docstring)
     random_state : seed of the subsamples
 
     Attributes
     ----------
-    gp_ : GaussianProcess on ε, or on (ε, z) when conditioned (standardised inside)
+    gp_ : GaussianProcess on ε, or on (ε, z) when conditioned (standardised inside); its ε
+        features are ε @ eps_basis_
+    eps_basis_ : (2, 2) float, the map of ε to the GP's ε features (the identity on the
+        paper's axes)
     uses_readings_ : bool, whether φ(ε; z) was kept (``conditioned``)
     loo_loglik_ : (2,) float, leave-one-out log-likelihood of φ(ε) and of φ(ε; z) (nan if
         not fitted)
@@ -89,6 +126,7 @@ class TaskModel(BaseEstimator):
         std_grid: int = 21,
         restarts: int = 2,
         condition: str = "none",
+        axes: str = "auto",
         random_state: int = 0,
     ):
         self.n_optimise = n_optimise
@@ -96,6 +134,7 @@ class TaskModel(BaseEstimator):
         self.std_grid = std_grid
         self.restarts = restarts
         self.condition = condition
+        self.axes = axes
         self.random_state = random_state
 
     @property
@@ -118,12 +157,14 @@ class TaskModel(BaseEstimator):
     def _fit(self, eps: np.ndarray, success: np.ndarray, z) -> TaskModel:
         if self.condition not in CONDITIONS:
             raise ValueError(f"condition must be one of {CONDITIONS}, not {self.condition!r}")
+        if self.axes not in AXES:
+            raise ValueError(f"axes must be one of {AXES}, not {self.axes!r}")
         eps = np.asarray(eps, dtype=float)
         y = np.asarray(success, dtype=float)
         if eps.ndim != 2 or eps.shape[1] != 2 or len(eps) != len(y) or len(y) < 4:
             raise ValueError(f"need (n ≥ 4, 2) perturbations and (n,) outcomes, got {eps.shape}")
         rng = np.random.default_rng(self.random_state)
-        features, kw = eps, {}
+        kw = {}
         self.n_readings_ = 0
         self.std_z_ = np.zeros((0, 0))
         if self.condition == "readings":
@@ -132,7 +173,6 @@ class TaskModel(BaseEstimator):
             z = np.asarray(z, dtype=float)
             if z.ndim != 2 or len(z) != len(y) or z.shape[1] < 1:
                 raise ValueError(f"need (n, S) readings for {len(y)} trials, got {z.shape}")
-            features = np.hstack([eps, z])
             self.n_readings_ = int(z.shape[1])
             k = min(len(z), STD_READINGS)
             pick = np.sort(np.random.default_rng(self.random_state + 1).permutation(len(z))[:k])
@@ -147,11 +187,21 @@ class TaskModel(BaseEstimator):
             "restarts": self.restarts,
         }
         # φ(ε) first, from the seed's generator as when not conditioned (the same fit)
+        self.eps_basis_ = np.eye(2)
         self.gp_eps_ = fit_gp(eps, y, rng, **gp_kw)
+        loo = _loo_loglik(self.gp_eps_, y)
+        basis = principal_axes(eps, y) if self.axes == "auto" else None
+        if basis is not None:
+            # its own generator: the paper's-axes fit above stays that of axes="paper"
+            sub = np.random.default_rng([self.random_state, 2])
+            gp = fit_gp(eps @ basis, y, sub, **gp_kw)
+            if _loo_loglik(gp, y) > loo:
+                self.eps_basis_, self.gp_eps_, loo = basis, gp, _loo_loglik(gp, y)
         self.gp_ = self.gp_eps_
-        self.loo_loglik_ = (_loo_loglik(self.gp_eps_, y), math.nan)
+        self.loo_loglik_ = (loo, math.nan)
         self.uses_readings_ = False
         if self.condition == "readings":
+            features = np.hstack([eps @ self.eps_basis_, z])
             gp = fit_gp(features, y, rng, **gp_kw, **kw)
             self.loo_loglik_ = (self.loo_loglik_[0], _loo_loglik(gp, y))
             # In five dimensions the GP can overfit binary outcomes (insert: noise at its
@@ -178,7 +228,7 @@ class TaskModel(BaseEstimator):
         return np.tile(box, (k, 1)), np.repeat(self.std_z_, len(box), axis=0)
 
     def _features(self, eps: np.ndarray, z) -> np.ndarray:
-        eps = np.asarray(eps, dtype=float).reshape(-1, 2)
+        eps = np.asarray(eps, dtype=float).reshape(-1, 2) @ self.eps_basis_
         if not self.conditioned:
             return eps
         if z is None:
@@ -229,7 +279,7 @@ class TaskModel(BaseEstimator):
         chooses its actions by it (``ActionPredictor``)."""
         self._check()
         eps = np.asarray(eps, dtype=float).reshape(-1, 2)
-        phi = np.clip(self.gp_eps_.predict(eps), 0.0, 1.0)
+        phi = np.clip(self.gp_eps_.predict(eps @ self.eps_basis_), 0.0, 1.0)
         return np.where(self.inside(eps), phi, 0.0)
 
     def predict_std(self, eps: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
@@ -279,6 +329,7 @@ class TaskModel(BaseEstimator):
         self._check()
         out = self.gp_.to_arrays("phi_")
         out["extent"] = self.extent_
+        out["eps_basis"] = self.eps_basis_
         out["std_z"] = self.std_z_
         out["uses_readings"] = np.array([float(self.conditioned)])
         out["loo_loglik"] = np.asarray(getattr(self, "loo_loglik_", (math.nan, math.nan)))
@@ -316,6 +367,10 @@ class TaskModel(BaseEstimator):
             if model.gp_eps_.X.shape[1] != 2:
                 raise ValueError("the pooled φ GP must take 2-D perturbations")
         model.extent_ = np.asarray(arrays["extent"], dtype=float).reshape(2)
+        # a model saved before the ε axes could turn has the paper's
+        model.eps_basis_ = np.asarray(arrays.get("eps_basis", np.eye(2)), dtype=float)
+        if model.eps_basis_.shape != (2, 2) or not np.all(np.isfinite(model.eps_basis_)):
+            raise ValueError("eps_basis must be a finite (2, 2) matrix")
         model.calibration_ = (
             Recalibration.from_array(arrays["calibration"]) if "calibration" in arrays else None
         )
