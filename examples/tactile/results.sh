@@ -11,7 +11,8 @@
 # rrg-info-entropy, with the target success varied from 10% to 90%.
 # A mesh object: a pentagonal prism written here as an OBJ file (not in the repository),
 # modelled with `manip model-object`, its Barrett grasps sampled and verified and its goal
-# region measured with `manip record-grasp`, then every strategy at both levels.
+# region measured as a set of errors with `manip record-grasp --goal-region map`, then
+# every strategy at both levels.
 # The report's success rates carry 90% Clopper-Pearson intervals (the paper's 90% bounds).
 #
 # How long: about 3.5 h of CPU (1 h 45 min on 2 workers of an idle 2-core machine) for the
@@ -140,7 +141,12 @@ if [[ "${MESH:-1}" == 1 ]]; then
       manip model-object wedge --mesh wedge.obj --runs-dir "$abs_out/wedge-model" -q
       manip record-grasp wedge --hand barrett --sample 12 --verify --workers "$workers" \
         --runs-dir "$abs_out/wedge-model" -q
+      # the most tolerant grasp becomes the goal; then the set of errors it holds at (as
+      # the built-in objects have): its best box is narrower than a grid cell, which the
+      # belief cannot resolve (docs/tactile.md)
       manip record-grasp wedge --hand barrett --goal-region auto --workers "$workers" \
+        --runs-dir "$abs_out/wedge-model" -q
+      manip record-grasp wedge --hand barrett --goal-region map --workers "$workers" \
         --runs-dir "$abs_out/wedge-model" -q
     fi
     for level in low high; do
