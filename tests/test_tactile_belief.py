@@ -26,7 +26,13 @@ from manipcli.tactile.belief import (
     update,
 )
 from manipcli.tactile.grid import HIGH_UNCERTAINTY, GridSpec, compose, planar_from_T, relative
-from manipcli.tactile.likelihood import ObservationParams, log_likelihood, sdf_sampler
+from manipcli.tactile.likelihood import (
+    PAD_POINTS_MAX,
+    ObservationParams,
+    log_likelihood,
+    pad_points,
+    sdf_sampler,
+)
 from manipcli.tactile.transition import (
     TransitionParams,
     bump,
@@ -88,7 +94,8 @@ def face_readings(T_world_true):
         reading(T_world_true, (hx, 0.015, hz), (1, 0, 0)),
         reading(T_world_true, (hx, -0.015, hz), (1, 0, 0)),
         reading(T_world_true, (0.01, hy, hz), (0, 1, 0)),
-        reading(T_world_true, (-0.02, hy, 0.01), (0, 1, 0), kind="pad", sensor="palm"),
+        # a pad's normal points out of the pad, into the face it touches
+        reading(T_world_true, (-0.02, hy, 0.01), (0, -1, 0), kind="pad", sensor="palm"),
     ]
 
 
@@ -216,6 +223,40 @@ def test_contact_moves_mass_toward_the_true_pose(box_sdf):
     after = np.linalg.norm((out.map_offset() - true_offset)[:2])
     assert after < 0.0035 and before > 0.013
     assert np.all(out.variances()[:2] < 0.25 * b.variances()[:2])
+
+
+def test_pad_points_span_the_rectangle_with_its_corners():
+    axes = np.array([[0.01, 0.0, 0.0], [0.0, 0.012, 0.019]])
+    pts = pad_points(axes, 0.015)
+    for corner in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        assert np.min(np.linalg.norm(pts - np.dot(corner, axes), axis=1)) < 1e-12
+    # neighbours along each side at most the spacing apart, the centre's span kept
+    along = sorted({round(float(v), 9) for v in pts @ axes[1] / np.dot(axes[1], axes[1])})
+    assert np.max(np.diff(along)) * np.linalg.norm(axes[1]) <= 0.015 + 1e-12
+    assert len(pad_points(axes * 100, 0.015)) == PAD_POINTS_MAX**2  # bounded
+
+
+def test_a_pad_touched_at_its_end_is_scored_by_its_rectangle(box_sdf):
+    # the pad's far end touches the +y face; its centre is 12 mm off it. Scored at the
+    # centre (the paper's model) the reading pulls the box 12 mm towards the centre; by
+    # its rectangle the true pose explains it fully
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    hy = BOX[1] / 2
+    axes = np.array([[0.01, 0.0, 0.0], [0.0, 0.012, 0.019]])
+    normal = np.cross(axes[0], axes[1])
+    normal /= np.linalg.norm(normal)
+    assert normal[1] < 0  # out of the pad, into the face
+    pad = SimpleNamespace(sensor="f2_dist_pad", kind="pad", normal=normal, half_axes=axes,
+                          position=np.array([0.0, hy + 0.012, 0.03]))  # fmt: skip
+    obs = observation(np.eye(4), [pad], arm_contact=True, stop_u=1.5)
+    true_cell = tuple(g.nearest_index(np.zeros(3))[0])
+    gap = {}
+    for spacing in (None, 0.015):
+        ll = log_likelihood(b, INFO, obs, make_table(g), box_sdf,
+                            ObservationParams(pad_spacing=spacing, prune_nats=np.inf))  # fmt: skip
+        gap[spacing] = float(ll.max() - ll[true_cell])
+    assert gap[None] > 0.5 and gap[0.015] < 0.05, gap
 
 
 def test_pruned_likelihood_matches_the_full_one(box_sdf):

@@ -198,6 +198,7 @@ def read_sensors(
         contacts = felt.get(spec.name)
         if not contacts:
             continue
+        half_axes = None
         if spec.kind == "fingertip":
             position = np.mean([c.position_on_b for c in contacts], axis=0)
             normal = np.sum([c.normal_on_b for c in contacts], axis=0)
@@ -206,6 +207,7 @@ def read_sensors(
             T = world.link_pose(state.body, state.data["links"][spec.link])
             position = T[:3, :3] @ spec.centre + T[:3, 3]
             normal = T[:3, :3] @ spec.normal
+            half_axes = spec.half_axes() @ T[:3, :3].T  # the hand's own kinematics
             sp, sn = cfg.pad_position_sigma, cfg.pad_normal_sigma
         normal = normal / max(float(np.linalg.norm(normal)), 1e-12)
         dp = rng.normal(0.0, 1.0, 3)
@@ -216,6 +218,7 @@ def read_sensors(
                 kind=spec.kind,
                 position=position + (dp * sp if noise else 0.0),
                 normal=normal_noisy,
+                half_axes=half_axes,
             )
         )
     return tuple(out)

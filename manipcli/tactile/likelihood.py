@@ -58,6 +58,13 @@ class ObservationParams:
     against every pose that is right (a 5–10 mm error read as 30–110° off). Read at
     ``base + READING_FLOOR`` the nearest face is the side the sensor touched (the paper
     scores a reading against the face that explains it, section 4.3.1).
+    pad_spacing: a pad senses contact, not where on it (section 4.3.1), and the paper
+    scores it at its centre with a σ of 1 cm; a pad touched near one end of its 4.5 cm
+    then reads 1–2 cm off the surface at the true pose, every time, which biases the
+    belief (the tea cup's rim: a distal pad's centre 12 mm from the field on average over
+    84 readings, fingertips 1–2 mm). With a spacing the pad is scored at the best of
+    points spanning its rectangle (``pad_points``, this far apart; None: the centre, as
+    the paper). A deviation from the paper (docs/tactile.md).
     stop_match_u: a finger that closed without a reading counts against a cell (its
     ``finger_depth``) only where the cell's own stop (``first_contact_u``) is within
     this much path parameter of the observed one (both completed, or both stopped): the
@@ -75,6 +82,49 @@ class ObservationParams:
     tolerance: float = 1e-9
     floor_z: float | None = None
     stop_match_u: float = 0.1
+    pad_spacing: float | None = 0.015
+
+
+#: at most this many points per pad axis (``pad_points``)
+PAD_POINTS_MAX = 5
+
+
+def pad_points(half_axes: np.ndarray, spacing: float) -> np.ndarray:
+    """(k, 3) offsets from a pad's centre spanning its rectangle (``half_axes`` (2, 3)):
+    a grid with the corners and at most ``spacing`` between neighbours along each side
+    (at most ``PAD_POINTS_MAX`` per side)."""
+    steps = []
+    for a in half_axes:
+        n = int(math.ceil(2.0 * float(np.linalg.norm(a)) / spacing)) + 1
+        steps.append(np.linspace(-1.0, 1.0, min(max(n, 1), PAD_POINTS_MAX)))
+    uu, vv = np.meshgrid(*steps, indexing="ij")
+    return uu.reshape(-1, 1) * half_axes[0] + vv.reshape(-1, 1) * half_axes[1]
+
+
+def _reading_points(readings, params: ObservationParams):
+    """The points each reading is scored at: positions (P, 3), outward normals (P, 3),
+    σ_pos and σ_ang (P,), and the reading each point belongs to (P,). A fingertip (or a
+    pad without ``half_axes``, or ``pad_spacing`` None) is one point; a pad is its
+    rectangle (``pad_points``), scored by its best point, and its normal is reversed
+    (``manipcli.tactile.observation``'s conventions)."""
+    pos, nrm, owner, sp, sa = [], [], [], [], []
+    for i, r in enumerate(readings):
+        p = np.asarray(r.position, dtype=float)[None]
+        n = np.asarray(r.normal, dtype=float)
+        if r.kind == "pad":
+            # a pad's normal points out of the pad, into what it touches; the field's
+            # points out of the object (a fingertip's reading is that one)
+            n = -n
+            axes = getattr(r, "half_axes", None)
+            if axes is not None and params.pad_spacing:
+                p = p + pad_points(np.asarray(axes, dtype=float), params.pad_spacing)
+        pos.append(p)
+        nrm.append(np.broadcast_to(n, p.shape))
+        owner += [i] * len(p)
+        sp += [params.sigma_position[r.kind]] * len(p)
+        sa += [params.sigma_angle[r.kind]] * len(p)
+    return (np.concatenate(pos), np.concatenate(nrm), np.array(sp), np.array(sa),
+            np.array(owner))  # fmt: skip
 
 
 class SdfSampler:
@@ -509,8 +559,8 @@ def reading_log_terms(
         return np.zeros((m, nt))
     sampler = sdf_sampler(sdf)
     T_est_world = np.linalg.inv(np.asarray(observation.T_world_obj_est, dtype=float))
-    pos = np.array([np.asarray(r.position, dtype=float) for r in readings])  # (R, 3)
-    nrm = np.array([np.asarray(r.normal, dtype=float) for r in readings])
+    # (R, 3) one row per scored point: a pad's rectangle is several (``_reading_points``)
+    pos, nrm, sp, sa, owner = _reading_points(readings, params)
     pos = pos @ T_est_world[:3, :3].T + T_est_world[:3, 3]
     nrm = nrm @ T_est_world[:3, :3].T
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
@@ -518,7 +568,7 @@ def reading_log_terms(
         pos[:, 2] = np.maximum(pos[:, 2], params.floor_z)
     planes, layer, z_out = sampler.rows(pos[:, 2])
     fs, (Hx, Hy) = planes.spacing, planes.shape
-    R = len(readings)
+    R = len(pos)
     ct, st = np.cos(geometry.dtheta), np.sin(geometry.dtheta)  # (nθ,)
     org = planes.origin
     # per reading and θ: the reading rotated into the object frame, in whole fine cells
@@ -563,11 +613,16 @@ def reading_log_terms(
         for r, e in extra.items():
             value[r] += e
     d2 = np.multiply(value, value)
-    # Σ_r d_f²/2σ_pos,r² + d_n²/2σ_ang,r²: two products over the readings
-    sp = np.array([params.sigma_position[r.kind] for r in readings])
-    sa = np.array([params.sigma_angle[r.kind] for r in readings])
-    total = (0.5 / sp**2).astype(f32) @ d2.reshape(R, -1)
-    total += (0.5 / sa**2).astype(f32) @ angle.reshape(R, -1)
+    if len(pos) == len(readings):  # one point per reading
+        # Σ_r d_f²/2σ_pos,r² + d_n²/2σ_ang,r²: two products over the readings
+        total = (0.5 / sp**2).astype(f32) @ d2.reshape(R, -1)
+        total += (0.5 / sa**2).astype(f32) @ angle.reshape(R, -1)
+        return -total.reshape(nt, m).T.astype(np.float64)
+    # a pad's term is that of its best point (owner is sorted: one run per reading)
+    terms = (0.5 / sp**2).astype(f32)[:, None] * d2.reshape(R, -1)
+    terms += (0.5 / sa**2).astype(f32)[:, None] * angle.reshape(R, -1)
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    total = np.minimum.reduceat(terms, starts, axis=0).sum(axis=0)
     return -total.reshape(nt, m).T.astype(np.float64)
 
 

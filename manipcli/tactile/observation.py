@@ -15,6 +15,8 @@ Sensor conventions (``manipcli.sim.tactile`` produces readings):
 - ``normal``: fingertip sensors, the object's outward surface normal at the contact,
   i.e. pointing from the object into the hand; pads, the pad's surface normal (pointing
   out of the pad, towards whatever it touches).
+- ``half_axes`` (pads only, else None): the pad rectangle's two half side vectors (2, 3),
+  from the hand's kinematics like φ: where on its surface the pad may have been touched.
 """
 
 from __future__ import annotations
@@ -46,15 +48,26 @@ class SensorSpec:
     normal: np.ndarray
     size: np.ndarray
 
+    def half_axes(self) -> np.ndarray:
+        """(2, 3) the rectangle's half side vectors in the link frame: ``size`` / 2 along
+        the two link axes most nearly orthogonal to ``normal``, in x, y, z order."""
+        n = np.asarray(self.normal, dtype=float)
+        axes = np.sort(np.argsort(np.abs(n))[:2])
+        out = np.zeros((2, 3))
+        out[0, axes[0]], out[1, axes[1]] = 0.5 * self.size[0], 0.5 * self.size[1]
+        return out
+
 
 @dataclass(frozen=True, eq=False)
 class ContactReading:
-    """One touched sensor: noisy (3,) world ``position`` and (3,) unit world ``normal``."""
+    """One touched sensor: noisy (3,) world ``position`` and (3,) unit world ``normal``;
+    for a pad, its rectangle's (2, 3) world ``half_axes`` (None: the centre alone)."""
 
     sensor: str
     kind: str  # "fingertip" | "pad"
     position: np.ndarray
     normal: np.ndarray
+    half_axes: np.ndarray | None = None
 
     def transformed(self, T_new_world: np.ndarray) -> ContactReading:
         """The same reading expressed in another frame (``T_new_world`` (4, 4))."""
@@ -63,23 +76,29 @@ class ContactReading:
             self,
             position=R @ self.position + T_new_world[:3, 3],
             normal=R @ self.normal,
+            half_axes=None if self.half_axes is None else self.half_axes @ R.T,
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "sensor": self.sensor,
             "kind": self.kind,
             "position": [float(v) for v in self.position],
             "normal": [float(v) for v in self.normal],
         }
+        if self.half_axes is not None:
+            out["half_axes"] = [[float(v) for v in row] for row in self.half_axes]
+        return out
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any]) -> ContactReading:
+        axes = doc.get("half_axes")
         return cls(
             sensor=str(doc["sensor"]),
             kind=str(doc["kind"]),
             position=np.asarray(doc["position"], dtype=float).reshape(3),
             normal=np.asarray(doc["normal"], dtype=float).reshape(3),
+            half_axes=None if axes is None else np.asarray(axes, dtype=float).reshape(2, 3),
         )
 
 
