@@ -54,8 +54,10 @@ for name in "${names[@]}"; do
     # sits 6 mm towards F1/F2, whose inner faces are farther from the palm centre
     can) manip record-grasp can --hand barrett --grasp "0 -0.0061 0.126 3.14159 0 3.14159" \
            --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
-    # the bottle the same way, the palm just above its cap, the fingers around its body
-    bottle) manip record-grasp bottle --hand barrett --grasp "0 -0.0061 0.227 3.14159 0 3.14159" \
+    # the bottle the same way, the palm 6 mm above its cap (at 2 mm, 0.227, the palm met the
+    # cap when the estimate is on the table and the closing fingers rocked the bottle by
+    # 0.03 rad, so F1's reading was gone when the sensors were read), the fingers around its body
+    bottle) manip record-grasp bottle --hand barrett --grasp "0 -0.0061 0.232 3.14159 0 3.14159" \
            --preshape "spread=1.0472" --verify --runs-dir "$runs" -q ;;
     drill) manip record-grasp drill --hand barrett --grasp "0.02 0 0.235 3.14159 0 0" \
            --pregrasp-offset 0.15 --verify --runs-dir "$runs" -q ;;
@@ -99,7 +101,7 @@ for name in "${names[@]}"; do
   # whose tolerated errors are no box (docs/tactile.md, "Goal regions"): the goal grasp
   # tried on a grid of errors, the set it holds becomes its region (~10 min each)
   case "$name" in
-    box|cup|drill|teacup|pitcher)
+    box|cup|drill|teacup|pitcher|bottle)
       manip record-grasp "$name" --hand barrett --goal-region map --runs-dir "$runs" -q ;;
     # the mug's wall pinch holds at yaw errors up to π (a round body, the handle on the far side
     # from the pinch): yaw tried to 3 rad alone and over ±π on the grid (~8 min)
