@@ -50,6 +50,9 @@
 # 2,000 pairs; GRASPS=8600 matches that (about 10 more minutes). The recalibration step
 # adds 3 x CALIBRATION predicted trials (3 min each 500 quiet) and three fits of a second
 # each: about 44 minutes quiet in all (2026-12-18 it took 80 minutes beside another job).
+# The committed report: `RESUME=1 CALIBRATION=1000 bash examples/postgrasp/results.sh 2000
+# 1000 1000 2` (1,000 calibration and 1,000 validation trials per task; 1,000 predicted
+# trials take 6-7 minutes quiet), docs/post-grasp.md "The report of 2026-12-18 09:37".
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 grasps="${1:-2000}"
