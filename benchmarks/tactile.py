@@ -60,11 +60,17 @@ def _setup():
         ("f1_tip", "fingertip", (hx, 0.015, hz), (1, 0, 0)),
         ("f2_tip", "fingertip", (hx, -0.015, hz), (1, 0, 0)),
         ("f3_tip", "fingertip", (-hx, 0.0, hz), (-1, 0, 0)),
-        ("palm", "pad", (0.0, 0.0, 2 * hz), (0, 0, 1)),
+        ("palm", "pad", (0.0, 0.0, 2 * hz), (0, 0, -1)),  # a pad's normal: into the object
     ]
+    # the pad's rectangle as the Barrett's palm pad reports it (``ContactReading.half_axes``)
+    palm = 0.5 * np.diag([0.08, 0.08, 0.0])[:2]
     contacts = tuple(
         SimpleNamespace(
-            sensor=s, kind=k, position=R @ np.array(p, float) + t, normal=R @ np.array(n, float)
+            sensor=s,
+            kind=k,
+            position=R @ np.array(p, float) + t,
+            normal=R @ np.array(n, float),
+            half_axes=palm @ R.T if k == "pad" else None,
         )
         for s, k, p, n in spots
     )
@@ -93,7 +99,10 @@ def _median_ms(fn, n: int = 15) -> float:
 
 @figure("belief_update", "ms", repeat=3)
 def belief_update() -> float:
-    """One full belief update (transition + observation, 4 readings) on 31×31×25 (≤ 2 ms)."""
+    """One full belief update (transition + observation, 4 readings) on 31×31×25 (≤ 2 ms).
+
+    The pad reading carries its rectangle, as the simulated hand's do, and is scored by it
+    (``likelihood.pad_points``: 3 × 3 points for the palm pad)."""
     from manipcli.tactile.belief import update
 
     belief, action, obs, table, sdf = _setup()

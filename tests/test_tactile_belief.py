@@ -230,9 +230,11 @@ def test_pad_points_span_the_rectangle_with_its_corners():
     pts = pad_points(axes, 0.015)
     for corner in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
         assert np.min(np.linalg.norm(pts - np.dot(corner, axes), axis=1)) < 1e-12
-    # neighbours along each side at most the spacing apart, the centre's span kept
-    along = sorted({round(float(v), 9) for v in pts @ axes[1] / np.dot(axes[1], axes[1])})
-    assert np.max(np.diff(along)) * np.linalg.norm(axes[1]) <= 0.015 + 1e-12
+    # neighbours along a side at most the spacing apart while the cap allows it
+    small = axes / 2
+    pts = pad_points(small, 0.015)
+    along = sorted({round(float(v), 9) for v in pts @ small[1] / np.dot(small[1], small[1])})
+    assert len(along) > 1 and np.max(np.diff(along)) * np.linalg.norm(small[1]) <= 0.015 + 1e-12
     assert len(pad_points(axes * 100, 0.015)) == PAD_POINTS_MAX**2  # bounded
 
 

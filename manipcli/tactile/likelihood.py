@@ -85,8 +85,10 @@ class ObservationParams:
     pad_spacing: float | None = 0.015
 
 
-#: at most this many points per pad axis (``pad_points``)
-PAD_POINTS_MAX = 5
+#: at most this many points per pad axis (``pad_points``): corners, mid-sides and centre.
+#: The points multiply a pad's share of the update (``belief_update`` with the Barrett's
+#: palm pad: 2.5 ms as the paper's centre, 6.2 ms with 3 × 3 points, 25 ms with 5 × 5)
+PAD_POINTS_MAX = 3
 
 
 def pad_points(half_axes: np.ndarray, spacing: float) -> np.ndarray:
