@@ -195,8 +195,9 @@ class TaskModel(BaseEstimator):
             # its own generator: the paper's-axes fit above stays that of axes="paper"
             sub = np.random.default_rng([self.random_state, 2])
             gp = fit_gp(eps @ basis, y, sub, **gp_kw)
-            if _loo_loglik(gp, y) > loo:
-                self.eps_basis_, self.gp_eps_, loo = basis, gp, _loo_loglik(gp, y)
+            turned = _loo_loglik(gp, y)  # an (n, n) inverse: once
+            if turned > loo:
+                self.eps_basis_, self.gp_eps_, loo = basis, gp, turned
         self.gp_ = self.gp_eps_
         self.loo_loglik_ = (loo, math.nan)
         self.uses_readings_ = False
