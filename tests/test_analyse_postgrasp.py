@@ -254,3 +254,29 @@ def test_all_failures_or_all_successes_draw_and_bound_their_rates(tmp_path):
             assert (obs is None) == (n == 0) and (n == 0 or lo <= obs <= hi)
     for figure in section.figures:
         assert plots.render(figure, dpi=40).startswith(PNG)
+
+
+def test_task_trials_grasps_are_counted_as_blind_grasps(tmp_path):
+    """The singulation table of task runs: held trials per grasp attempt, with the empty
+    and several counts from each trial's ``attempt_held`` (numbers known by hand)."""
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    recs = []
+    # 30 trials held on the 3rd attempt after one empty and one double grasp, 10 held at
+    # once, 5 never held in 4 attempts (all empty): 30·3 + 10 + 5·4 = 120 grasps, 40 held
+    for _ in range(30):
+        recs.append({**record("place", None, True, "perturb"), "attempts": 3,
+                     "attempt_held": [0, 2, 1]})  # fmt: skip
+    for _ in range(10):
+        recs.append({**record("place", None, False, "perturb"), "attempts": 1,
+                     "attempt_held": [1]})  # fmt: skip
+    for _ in range(5):
+        recs.append({**record("place", None, None, "perturb"), "attempts": 4,
+                     "attempt_held": [0, 0, 0, 0]})  # fmt: skip
+    syn.write_run(folder / "place.mcap", "collect-task", recs)
+    section = section_of(analyse(load_runs([str(folder)])), "collect-task")
+    (entry,) = section.data["singulation"].values()
+    assert entry == {"grasps": 120, "held": 40, "rate": pytest.approx(1 / 3), "empty": 50,
+                     "multiple": 30}  # fmt: skip
+    table = next(t for t in section.tables if "blind grasps" in t.title)
+    assert table.rows[0][1] == "120" and table.rows[0][3:] == ["50", "30"]

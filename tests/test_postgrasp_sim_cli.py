@@ -46,6 +46,10 @@ def test_collect_task_records_follow_the_contract(manip, tmp_path):
     assert run.command == "collect-task"
     for rec in run.trials:
         assert rec["task"] == "drop" and rec["policy"] == "perturb" and rec["predicted"] is None
+        # one entry per grasp attempt; the trial stops at the first that holds one marker
+        counts = rec["attempt_held"]
+        assert len(counts) == rec["attempts"] >= 1 and counts[-1] == rec["n_held"]
+        assert 1 not in counts[:-1]
         if rec["held"]:
             assert isinstance(rec["success"], bool)
             eps = np.array(rec["eps"])

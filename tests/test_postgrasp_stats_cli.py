@@ -86,8 +86,11 @@ def test_fit_sensing_then_fit_task_then_predict(manip, runs, tmp_path):
 
 def test_bad_inputs_are_one_line(manip, runs):
     assert_bad_input(manip("fit-sensing"), "no run files")
+    syn.write_run(runs / "tactile.mcap", "simulate-tactile", [{"success": True}])
     assert_bad_input(
-        manip("fit-sensing", str(runs / "place.mcap")), "collect-task", "not a 'collect-grasps'"
+        manip("fit-sensing", str(runs / "tactile.mcap")),
+        "simulate-tactile",
+        "not a 'collect-grasps' or 'collect-task'",
     )
     assert_bad_input(manip("fit-sensing", str(runs / "few.mcap")), "held grasps", "min_grasps")
     assert_bad_input(
@@ -109,3 +112,44 @@ def test_fit_task_can_fit_the_papers_phi(manip, runs):
     assert out["condition"] == "none" and out["uses_readings"] is False
     loo = out["loo_loglik"]
     assert loo[0] < 0 and loo[1] is None  # φ(ε; z) not fitted, nothing compared
+
+
+def test_fit_sensing_takes_the_held_grasps_of_task_trials(manip, runs, tmp_path):
+    """A task trial's held grasp is a sensing pair: the same (x, z) pairs recorded as task
+    trials fit the same model as recorded as blind grasps, and the blind grasps counted
+    are the task trials' attempts."""
+    from manipcli.postgrasp.io import load_model
+
+    grasps = read_run(runs / "grasps.mcap").trials
+    held = [g for g in grasps if g["held"]]
+    rng = np.random.default_rng(5)
+    tasks = []
+    for g in held:
+        k = int(rng.integers(1, 5))  # k − 1 failed attempts before the held one
+        tasks.append(
+            {**syn.task_records(1, rng)[0], "z": g["z"], "x": g["x"], "attempts": k,
+             "attempt_held": [0] * (k - 1) + [1]}
+        )  # fmt: skip
+    tasks.append({"task": "place", "held": False, "z": None, "x": None, "attempts": 10,
+                  "attempt_held": [2] * 10, "success": None})  # fmt: skip
+    syn.write_run(tmp_path / "t.mcap", "collect-task", tasks)
+    fits = {}
+    for name, files in {
+        "grasps": [str(runs / "grasps.mcap")],
+        "task": [str(tmp_path / "t.mcap")],
+    }.items():
+        r = manip("fit-sensing", *files, "--out", f"m/{name}", "--grid", "21x20", *FAST,
+                  "--seed", "3", "--json")  # fmt: skip
+        assert r.returncode == 0, r
+        fits[name] = r.json()
+    assert fits["task"]["held"] == fits["grasps"]["held"] == len(held)
+    assert fits["task"]["grasps"] == sum(t["attempts"] for t in tasks)
+    assert fits["task"]["heldout"] == fits["grasps"]["heldout"]
+    a = load_model(tmp_path / "m" / "grasps", "sensing")[1]
+    b = load_model(tmp_path / "m" / "task", "sensing")[1]
+    assert set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
+    # both kinds together: the pairs of both
+    r = manip("fit-sensing", str(runs / "grasps.mcap"), str(tmp_path / "t.mcap"), "--out",
+              "m/both", "--grid", "21x20", *FAST, "--json")  # fmt: skip
+    assert r.returncode == 0, r
+    assert r.json()["held"] == 2 * len(held)

@@ -7,15 +7,20 @@
 #        # defaults: 2000 grasps, 1000 perturbed trials and 500 validation trials per task,
 #        # all cores
 #
-# 1. `collect grasps`: GRASPS blind grasps of markers from the bin (the sensing data set);
-# 2. `fit-sensing` on them: prior, GP likelihood, posterior grid; held-out log-likelihood
-#    and coverage of the 50% / 90% posterior regions;
+# 1. `collect grasps`: GRASPS blind grasps of markers from the bin;
+# 2. `fit-sensing` on them alone (models/sensing-grasps): prior, GP likelihood, posterior
+#    grid; held-out log-likelihood and coverage of the 50% / 90% posterior regions (the
+#    figures of a dedicated grasp set, for comparison with step 5's);
 # 3. `collect task --policy perturb` for place, drop and insert: TRIALS trials each, the
 #    action parameter p = x + ε with ε uniform in the task's own ±Δr × ±Δθ box
 #    (plugins.tasks.<task>.perturb; override with PERTURB_PLACE=0.015,0.35 etc.);
 # 4. `fit-task` per task: φ(ε; z) (φ conditioned on the readings, kept if it predicts the
 #    held-out outcomes better than the paper's φ(ε); docs/post-grasp.md, *Calibration*) and
 #    the mean predictive std against trials (Fig. 4 bottom);
+# 4b. `fit-sensing` on the grasps of steps 1 and 3 together (models/sensing, the model the
+#    predictions use): every attempt of a task trial is a blind grasp from a fresh bin, so
+#    its held grasp is a sensing pair like those of `collect grasps` (docs/post-grasp.md,
+#    *One data set*); 3 x 1,000 task trials hold ~2,760 of them;
 # 5. recalibration per task (a deviation from the paper, docs/post-grasp.md,
 #    *Calibration*): `collect task --policy predicted` with the fitted models, CALIBRATION
 #    trials (default VALIDATION), then `fit-task --calibrate`: the increasing map of their
@@ -84,7 +89,7 @@ step() {  # step NAME ARGS...: one manip command whose run goes to $out/NAME, sk
 }
 
 step grasps collect grasps --trials "$grasps" --workers "$workers"
-step fit-sensing fit-sensing "$out"/grasps/*.mcap --out "$models/sensing"
+step fit-sensing-grasps fit-sensing "$out"/grasps/*.mcap --out "$models/sensing-grasps"
 
 for task in "${tasks[@]}"; do
   var="PERTURB_${task^^}"
@@ -95,6 +100,12 @@ for task in "${tasks[@]}"; do
   step "fit-task-$task" fit-task "$out/perturb-$task"/*.mcap --task "$task" \
     --out "$models/task-$task"
 done
+
+# the sensing model of the predictions: the held grasps of the blind grasps and of the
+# perturbed task trials (validation and calibration grasps stay out of it)
+sensing_runs=("$out"/grasps/*.mcap)
+for task in "${tasks[@]}"; do sensing_runs+=("$out/perturb-$task"/*.mcap); done
+step fit-sensing fit-sensing "${sensing_runs[@]}" --out "$models/sensing"
 
 # recalibration: predicted trials of the fitted models (their own grasps, not the
 # validation's: each step has its own seed), and the map of their predictions onto their
@@ -113,7 +124,7 @@ for task in "${tasks[@]}"; do
     --trials "$validation" --workers "$workers"
 done
 
-analysed=("$out/grasps" "$out/fit-sensing")
+analysed=("$out/grasps" "$out/fit-sensing-grasps" "$out/fit-sensing")
 for task in "${tasks[@]}"; do
   analysed+=("$out/perturb-$task" "$out/fit-task-$task" "$out/predicted-$task")
 done

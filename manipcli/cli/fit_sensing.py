@@ -25,8 +25,11 @@ def parse_grid(text: str) -> tuple[int, int]:
     return n  # type: ignore[return-value]
 
 
-def read_collect_runs(inv: Invocation, paths: list[Path] | None, kind: str, fix: str):
-    """The runs of ``manip collect`` kind ``kind`` (read, checked, recorded as inputs).
+def read_collect_runs(
+    inv: Invocation, paths: list[Path] | None, kind: str | tuple[str, ...], fix: str
+):
+    """The runs of ``manip collect`` kind ``kind`` (one command, or a tuple of the accepted
+    ones; read, checked, recorded as inputs).
 
     Returns (list of (path, Run), input hash over their sha256s, the recorded state
     topology or None). ``BadInput`` for no runs or a run of another command.
@@ -37,12 +40,14 @@ def read_collect_runs(inv: Invocation, paths: list[Path] | None, kind: str, fix:
 
     if not paths:
         raise BadInput("no run files given", fix)
+    kinds = (kind,) if isinstance(kind, str) else tuple(kind)
+    wanted = " or ".join(f"'{k}'" for k in kinds)
     runs, digests, topologies = [], [], set()
     for path in paths:
         run = read_run(path)
-        if run.command != kind:
-            raise BadInput(f"{path} is a '{run.command}' run, not a '{kind}' run", fix)
-        digests.append(inv.input(path, f"{kind} run"))
+        if run.command not in kinds:
+            raise BadInput(f"{path} is a '{run.command}' run, not a {wanted} run", fix)
+        digests.append(inv.input(path, f"{run.command} run"))
         state = run.summary.get("state") if isinstance(run.summary, dict) else None
         if isinstance(state, dict) and state.get("topology"):
             topologies.add(str(state["topology"]))
@@ -58,7 +63,9 @@ def read_collect_runs(inv: Invocation, paths: list[Path] | None, kind: str, fix:
 @command(
     app,
     "fit-sensing",
-    help="Fit the sensing model of the post-grasp framework from `manip collect grasps` runs: "
+    help="Fit the sensing model of the post-grasp framework from `manip collect grasps` runs "
+    "(and/or `manip collect task` runs: each task trial's held grasp is a blind grasp from a "
+    "fresh bin too): "
     "the prior P(x) by a Gaussian KDE with Botev's diffusion bandwidth, the likelihood "
     "P(z|x) = N(z; μ(x), σ²(x)) with one GP per sensor for μ (first half of the grasps) and "
     "one for σ² (squared residuals of the second half), and the posterior P(x|z) on a grid. "
@@ -69,7 +76,9 @@ def read_collect_runs(inv: Invocation, paths: list[Path] | None, kind: str, fix:
 def fit_sensing(
     inv: Invocation,
     runs: list[Path] = typer.Argument(  # noqa: B008
-        None, metavar="RUN...", help="Run files of `manip collect grasps`."
+        None,
+        metavar="RUN...",
+        help="Run files of `manip collect grasps` or `manip collect task` (their held grasps).",
     ),
     out: Path | None = typer.Option(
         None, "--out", help="Model folder to write (default: <fit.models_dir>/sensing)."
@@ -88,13 +97,17 @@ def fit_sensing(
     cfg = inv.config.fit
     shape = parse_grid(grid or cfg.grid)
     loaded, input_hash, topology = read_collect_runs(
-        inv, runs, "collect-grasps", "give the run files of `manip collect grasps`"
+        inv,
+        runs,
+        ("collect-grasps", "collect-task"),
+        "give the run files of `manip collect grasps` or `manip collect task`",
     )
     topology = topology or cfg.topology
     X, Z, total = [], [], 0
     for _, run in loaded:
         for rec in run.trials:
-            total += 1
+            # a task trial grasped until one object was held: each attempt was a blind grasp
+            total += int(rec.get("attempts") or 1) if run.command == "collect-task" else 1
             if not rec.get("held") or rec.get("z") is None or rec.get("x") is None:
                 continue
             X.append(rec["x"])
@@ -109,7 +122,7 @@ def fit_sensing(
         raise BadInput(
             f"only {len(X)} held grasps in {len(loaded)} run(s) (fit.min_grasps is "
             f"{cfg.min_grasps})",
-            "collect more with `manip collect grasps --trials N`",
+            "collect more with `manip collect grasps --trials N` (or give task runs too)",
         )
     X = np.asarray(X, dtype=float)
     Z = np.asarray(Z, dtype=float)
@@ -184,7 +197,7 @@ def fit_sensing(
     table = Table(title=f"sensing model ({len(train)} grasps fitted, {n_test} held out)")
     table.add_column("figure")
     table.add_column("value", justify="right")
-    table.add_row("held grasps / trials", f"{len(X)} / {total}")
+    table.add_row("held grasps / blind grasps", f"{len(X)} / {total}")
     table.add_row("prior bandwidth r, θ", "{:.4f} m, {:.3f} rad".format(*model.prior_.bandwidth_))
     if info["nu"] is not None:
         sd = np.sqrt(np.diag(model.shape_))

@@ -326,9 +326,10 @@ def _predictor(sensing: str, task: str) -> Any:
 def task_trial(trial: Trial) -> dict[str, Any]:
     """Grasp one object, choose p, execute the task's a_p, judge: ``manip collect task``.
 
-    ``{"task", "held", "n_held", "attempts", "z", "x", "p", "eps", "success", "policy",
-    "predicted", "predicted_raw", "failure", "s", "height", "tilt"}`` (contract in
-    docs/post-grasp.md). success is None when no single object could be grasped.
+    ``{"task", "held", "n_held", "attempts", "attempt_held", "z", "x", "p", "eps",
+    "success", "policy", "predicted", "predicted_raw", "failure", "s", "height", "tilt"}``
+    (contract in docs/post-grasp.md); ``attempt_held``: the number of objects each grasp
+    attempt lifted. success is None when no single object could be grasped.
     """
     from manipcli.sim.bin_scene import refill
 
@@ -344,6 +345,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
         "held": False,
         "n_held": 0,
         "attempts": 0,
+        "attempt_held": [],
         "z": None,
         "x": None,
         "p": None,
@@ -367,6 +369,7 @@ def task_trial(trial: Trial) -> dict[str, Any]:
         for attempt in range(1, int(payload["grasp"]["max_attempts"]) + 1):
             out["attempts"] = attempt
             _, held = blind_grasp(world, hand, scene, payload, rng, state)
+            out["attempt_held"].append(len(held))
             if len(held) == 1:
                 break
             # a fresh pile for the next attempt, so that every grasp of a task trial comes

@@ -138,6 +138,7 @@ class CollectTask(TrialKind):
 
     def summarise(self, runs: list, options: Options) -> Section:
         section = super().summarise(runs, options)
+        self.singulation(section, options)
         entries = self.calibration(section, options)
         if not entries:
             return section
@@ -234,6 +235,63 @@ class CollectTask(TrialKind):
         ]
         section.figures += self.calibration_figures(entries, options)
         return section
+
+    def singulation(self, section: Section, options: Options) -> None:
+        """The blind grasps the task trials made (every attempt a grasp from a fresh bin,
+        as in ``collect grasps``): how many, and how often one object was held; the
+        empty and multiple counts from ``attempt_held`` where the trials record it."""
+        keys = section.data.get("keys", [])
+        rows, data = [], {}
+        for g in section.groups:
+            attempts = [int(t.get("attempts") or 0) for t in g.trials]
+            grasps = sum(attempts)
+            if not grasps:
+                continue
+            held = sum(1 for t in g.trials if _as_bool(t.get("held")))
+            per = [t.get("attempt_held") for t in g.trials]
+            known = all(
+                isinstance(a, list) and len(a) == n for a, n in zip(per, attempts, strict=True)
+            )
+            empty = sum(a.count(0) for a in per) if known else None
+            multiple = sum(sum(1 for k in a if k > 1) for a in per) if known else None
+            name = g.name(keys)
+            data[name] = {
+                "grasps": grasps,
+                "held": held,
+                "rate": held / grasps,
+                "empty": empty,
+                "multiple": multiple,
+            }
+            lo, hi = stats.interval(held, grasps, options.confidence, options.interval)
+            rows.append(
+                [
+                    name,
+                    str(grasps),
+                    fmt_rate(held / grasps, lo, hi),
+                    "–" if empty is None else str(empty),
+                    "–" if multiple is None else str(multiple),
+                ]
+            )
+        if not rows:
+            return
+        level = f"{100 * options.confidence:g}%"
+        section.data["singulation"] = data
+        section.tables.append(
+            Table(
+                "collect-task: the blind grasps of the task trials",
+                [
+                    "group",
+                    "grasps",
+                    f"one object held [{level} {options.interval}]",
+                    "empty",
+                    "several",
+                ],
+                rows,
+                caption="each attempt of a task trial is a blind grasp from a freshly "
+                "refilled bin, as in `collect grasps`; its held grasp is sensing data too "
+                "(`fit-sensing` takes task runs)",
+            )
+        )
 
     def calibration(self, section: Section, options: Options) -> dict[str, dict[str, Any]]:
         """Calibration entries of the groups that hold predicted trials, keyed by task."""
