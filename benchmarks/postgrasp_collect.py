@@ -2,10 +2,17 @@
 
 Trials run in this process, one after another (what one worker of the local executor
 does), with the default config: the simple hand, a bin of six markers. Target (issue 5):
-8,000 grasps and 1,000 trials of each of three tasks in at most 30 minutes on 2 cores,
-i.e. roughly 8000 / r_g + 3000 / r_t <= 3600 worker-seconds. The ``*_cpu`` figures are
-the same trials' CPU seconds per trial: on the shared machine the wall rates follow the
-other engineers' load, CPU time much less (8000 c_g + 3000 c_t <= 3600 CPU s).
+the paper's data set, 8,000 grasps and 1,000 trials of each of three tasks, in at most 30
+minutes on 2 cores. A task trial grasps blindly from refilled bins until one marker is
+held (~4.1 grasps a trial), and its held grasp is sensing data (``fit-sensing`` takes task
+runs; docs/post-grasp.md, *One data set*), so 3 × 1,000 task trials are the data set
+(~12,300 grasps): 3000 / (2 r_t) <= 1800 s, r_t >= 0.83 trials/s per worker with place,
+the slowest task. Kept separate, 8,000 more grasps would add 8000 / (2 r_g) s. The
+``*_cpu`` figures are the same trials' CPU seconds per trial: on the shared machine the
+wall rates follow the other engineers' load, CPU time much less.
+``collect_task_dask_speedup``: the same task trials on a local dask cluster of two
+workers against one (the trials are independent: more workers, more trials per second,
+up to the cores there are).
 """
 
 from __future__ import annotations
@@ -89,3 +96,29 @@ def collect_task_cpu() -> float:
     from manipcli.sim.postgrasp import task_trial
 
     return _run(task_trial, _payloads()[1], 2, time.process_time)
+
+
+def _dask_rate(workers: int, trials: int = 16) -> float:
+    """Place-task trials per second on a local dask cluster of ``workers`` processes, after
+    each worker has run one trial (its imports and pybullet world)."""
+    from manipcli.executors.trials import Trial
+    from manipcli.plugins import plugin_class
+    from manipcli.sim.postgrasp import task_trial
+
+    payload = _payloads()[1]
+    executor = plugin_class("executors", "dask")(workers=workers)
+    try:
+        warm = [Trial(index=1000 + i, seed=3, payload=payload) for i in range(workers)]
+        list(executor.map_unordered(task_trial, warm))
+        items = [Trial(index=i, seed=3, payload=payload) for i in range(trials)]
+        start = time.perf_counter()
+        list(executor.map_unordered(task_trial, items))
+        return trials / (time.perf_counter() - start)
+    finally:
+        executor.close()
+
+
+@figure("collect_task_dask_speedup", "x", repeat=1)
+def collect_task_dask_speedup() -> float:
+    """Task trials per second on 2 dask workers over 1 (the same 16 place trials)."""
+    return _dask_rate(2) / _dask_rate(1)
