@@ -30,7 +30,7 @@ from manipcli.postgrasp.state import THETA_LO, THETA_PERIOD, canonical, features
 LOG_2PI = math.log(2 * math.pi)
 NU_BOUNDS = (0.5, 1000.0)
 #: fewest grasps for which fit chooses the likelihood's power (two folds of 20)
-MIN_POWER_FIT = 40
+MIN_POWER_FIT = 16
 
 
 def _t_log_const(nu: float, dim: int) -> float:
