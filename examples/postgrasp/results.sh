@@ -51,13 +51,16 @@
 # analyse under a minute. On a machine shared with other jobs it takes several times
 # longer (the 2026-12-17 smoke runs, 400 80 40 2, took 33-35 minutes). TRIALS and
 # VALIDATION count task trials: the judged ones (a marker held) are ~92 % of them. GRASPS
-# counts blind grasps: 2,000 give ~470 held (x, z) pairs, where the paper's Fig. 3 has
-# 2,000 pairs; GRASPS=8600 matches that (about 10 more minutes). The recalibration step
+# counts blind grasps: 2,000 give ~470 held (x, z) pairs; with the perturbed trials' held
+# grasps (~2,760 of their ~12,300 blind grasps) the sensing model has ~3,230, where the
+# paper's Fig. 3 has 2,000 pairs. The recalibration step
 # adds 3 x CALIBRATION predicted trials (3 min each 500 quiet) and three fits of a second
 # each: about 44 minutes quiet in all (2026-12-18 it took 80 minutes beside another job).
+# The 3 x 1,000 perturbed trials (the paper's data set: docs/post-grasp.md, "One data
+# set") took 26.5 minutes quiet at d32cd1c (place 546 s, drop 510 s, insert 536 s).
 # The committed report: `RESUME=1 CALIBRATION=1000 bash examples/postgrasp/results.sh 2000
 # 1000 1000 2` (1,000 calibration and 1,000 validation trials per task; 1,000 predicted
-# trials take 6-7 minutes quiet), docs/post-grasp.md "The report of 2026-12-18 09:37".
+# trials take 6-7 minutes quiet), docs/post-grasp.md "The report of 2026-12-18 12:39".
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 grasps="${1:-2000}"
