@@ -101,21 +101,19 @@ def collect_task_cpu() -> float:
 def _dask_rate(workers: int, trials: int = 16) -> float:
     """Place-task trials per second on a local dask cluster of ``workers`` processes, after
     each worker has run one trial (its imports and pybullet world)."""
+    from manipcli.config import ExecutorConfig
+    from manipcli.executors.run import make_executor
     from manipcli.executors.trials import Trial
-    from manipcli.plugins import plugin_class
     from manipcli.sim.postgrasp import task_trial
 
     payload = _payloads()[1]
-    executor = plugin_class("executors", "dask")(workers=workers)
-    try:
+    with make_executor(ExecutorConfig(name="dask", workers=workers)) as executor:
         warm = [Trial(index=1000 + i, seed=3, payload=payload) for i in range(workers)]
         list(executor.map_unordered(task_trial, warm))
         items = [Trial(index=i, seed=3, payload=payload) for i in range(trials)]
         start = time.perf_counter()
         list(executor.map_unordered(task_trial, items))
         return trials / (time.perf_counter() - start)
-    finally:
-        executor.close()
 
 
 @figure("collect_task_dask_speedup", "x", repeat=1)
