@@ -193,8 +193,8 @@ class SimulateTactileConfig(Section):
     speed: float = Field(0.1, gt=0, description="Speed of guarded moves (m/s).")
     snapshots: bool = Field(True, description="Record a belief snapshot after every step.")
     refine: str = Field(
-        "low",
-        description="Finer grid (±3σ of low, σx,σy,σθ, or none) the belief moves onto once "
+        "0.015,0.015,0.11",
+        description="Finer grid (±3σ of σx,σy,σθ, low, or none) the belief moves onto once "
         "refine_mass of it lies inside that grid around the MAP (the paper's adaptive grid).",
     )
     refine_mass: float = Field(

@@ -98,9 +98,9 @@ def test_rrg_goal_beats_open_loop_from_high_uncertainty_on_the_same_seeds(jar, r
 def test_the_run_records_actions_observations_and_belief_snapshots(jar, runs):
     run = read_run(jar / runs["rrg-goal"]["run"])
     assert len(run.trials) == 8
-    # from high uncertainty the belief moves onto the low-uncertainty grid (2 mm cells)
-    # once concentrated, at most once per episode, and the run says where
-    assert runs["rrg-goal"]["refine"]["step"][0] == pytest.approx(0.002)
+    # from high uncertainty the belief moves onto the finer grid (±4.5 cm over 31 cells:
+    # 3 mm) once concentrated, at most once per episode, and the run says where
+    assert runs["rrg-goal"]["refine"]["step"][0] == pytest.approx(0.003)
     assert any(t["refined_after"] is not None for t in run.trials)
     for t in run.trials:
         assert t["refined_after"] is None or 1 <= t["refined_after"] <= len(t["steps"])

@@ -647,3 +647,60 @@ def test_concentration_is_what_regrid_keeps():
     assert concentration(b, fine) == pytest.approx(0.5)
     # the wide initial belief is far from concentrated
     assert concentration(initial_belief(coarse, (0, 0, 0), HIGH_UNCERTAINTY), fine) < 0.1
+
+
+def test_concentration_counts_a_cell_straddling_the_fine_grid_in_part():
+    # the fine grid spans ±9.4° in θ; the MAP's θ neighbour (7.2° cells) reaches past it
+    coarse = GridSpec.from_uncertainty(HIGH_UNCERTAINTY, (31, 31, 25))
+    fine = GridSpec.from_uncertainty(LOW_UNCERTAINTY, (31, 31, 25))
+    b = initial_belief(coarse, (0.0, 0.0, 0.0), HIGH_UNCERTAINTY)
+    p = np.zeros(coarse.shape)
+    p[15, 15, 12] = 0.6
+    p[15, 15, 13] = 0.4
+    b = b.with_p(p)
+    half_theta = 0.5 * fine.n[2] * fine.step[2]
+    inside = (half_theta - 0.5 * coarse.step[2]) / coarse.step[2]
+    assert 0.5 < inside < 1.0
+    assert concentration(b, fine) == pytest.approx(0.6 + 0.4 * inside)
+    # ... which is what regrid keeps: the fine cells sample the coarse density
+    off = relative(b.origin, compose(b.map_pose(), fine.centres()))
+    idx, ok = coarse.nearest_index(off)
+    ratio = np.prod(fine.step) / np.prod(coarse.step)
+    kept = float((p[idx[..., 0], idx[..., 1], idx[..., 2]] * ok).sum() * ratio)
+    assert kept == pytest.approx(concentration(b, fine), rel=0.05)
+
+
+def test_a_finger_stopped_short_without_a_reading_is_not_held_against_any_pose():
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    table = make_table(g)
+    table.finger_depth[..., 2] = 0.03  # finger 2's sweep would hit the object everywhere
+    # finger 2's joints are encoders 5 and 6, closed at 2.4 and 0.8
+    params = ObservationParams(
+        sensor_finger={"f1_tip": 0, "f3_tip": 2}, finger_closed={2: ((5, 2.4), (6, 0.8))}
+    )
+    closed, short = observation(np.eye(4)), observation(np.eye(4))
+    closed.joints = np.array([0, 0, 0, 0, 0, 2.4, 0.8])
+    short.joints = np.array([0, 0, 0, 0, 0, 1.1, 0.4])  # stopped by a part without sensors
+    assert np.all(log_likelihood(b, INFO, closed, table, None, params) < -10.0)
+    np.testing.assert_array_equal(log_likelihood(b, INFO, short, table, None, params), 0.0)
+
+
+def test_a_reading_with_a_reversed_normal_is_scored_as_a_line(box_sdf):
+    # a fingertip on the +x face whose normal came out reversed (pybullet resolving a
+    # contact from the far side of a thin part): unsigned, it fits the true pose as well
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    hx = BOX[0] / 2
+    right = [reading(np.eye(4), (hx, 0.0, 0.02), (1, 0, 0))]
+    reversed_ = [reading(np.eye(4), (hx, 0.0, 0.02), (-1, 0, 0))]
+    cell = tuple(g.nearest_index(np.zeros(3))[0])
+    table = make_table(g)
+
+    def lik(contacts, unsigned):
+        params = ObservationParams(unsigned_normals=unsigned)
+        obs = observation(np.eye(4), contacts, arm_contact=True, stop_u=1.5)
+        return log_likelihood(b, INFO, obs, table, box_sdf, params)[cell]
+
+    assert lik(reversed_, True) == pytest.approx(lik(right, True), abs=1e-3)
+    assert lik(reversed_, False) < lik(right, False) - 10.0

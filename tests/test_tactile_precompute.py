@@ -458,3 +458,23 @@ def test_precompute_all_through_an_executor_gives_the_same_tables(models, tmp_pa
         assert ta.input_hash == tb.input_hash
         np.testing.assert_array_equal(ta.depth_profile, tb.depth_profile)
         np.testing.assert_array_equal(ta.sensor_touch, tb.sensor_touch)
+
+
+def test_a_sweep_through_a_thin_wall_counts_its_travel_inside_not_half_its_thickness(
+    tmp_path_factory,
+):
+    # a plate 8 mm thick across y, between the fingers: every closing sweep passes through
+    # it, but no point of a finger is ever more than 4 mm inside it
+    thick = 0.008
+    plate, _ = build_model(
+        "plate",
+        primitive=f"box 0.06 {thick} 0.05",
+        out_root=tmp_path_factory.mktemp("plate"),
+        config=FAST,
+    )
+    wrt = straight_down(0.0, 0.0, 0.20, 0.05 + PROX)
+    grid = GridSpec(n=(1, 1, 1), step=(0.01, 0.01, 0.1), theta_period=math.pi)
+    table = compute_table(plate, HAND, wrt, grid)
+    assert table.first_contact_u[0, 0, 0] == np.inf  # the approach itself is clear
+    # a finger's sweep counts at least the wall's whole thickness, far more than its depth
+    assert np.all(table.finger_depth[0, 0, 0] >= thick), table.finger_depth[0, 0, 0]

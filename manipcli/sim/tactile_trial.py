@@ -69,6 +69,16 @@ def sensor_fingers(hand: Any) -> dict[str, int]:
     return out
 
 
+def finger_closed(hand: Any) -> dict[int, tuple[tuple[int, float], ...]]:
+    """Finger index → (index in the encoders, value fully closed) of each of its joints."""
+    names = list(hand.joint_names)
+    out = {}
+    for f, chain in enumerate(hand.finger_chains):
+        closed = np.asarray(hand.closing_path(f, 2), dtype=float)[-1]
+        out[f] = tuple((names.index(j), float(closed[names.index(j)])) for j in chain)
+    return out
+
+
 def trial_payload(
     *,
     object_name: str,
@@ -158,7 +168,11 @@ def _context(
     observation = grid_observation_params(
         grid,
         radius,
-        ObservationParams(sensor_finger=sensor_fingers(hand), floor_z=base + READING_FLOOR),
+        ObservationParams(
+            sensor_finger=sensor_fingers(hand),
+            finger_closed=finger_closed(hand),
+            floor_z=base + READING_FLOOR,
+        ),
     )
     params = BeliefParams(observation)
     space = cached_build(

@@ -163,20 +163,27 @@ def _half_extent(grid: GridSpec) -> np.ndarray:
 
 
 def concentration(belief: Belief, grid: GridSpec) -> float:
-    """The mass of ``belief`` whose cells lie wholly inside ``grid`` centred on its MAP.
+    """The mass of ``belief`` that lies inside ``grid`` centred on its MAP.
 
-    What ``regrid`` onto that grid keeps: 1 means nothing would be lost. A cell counts
-    when its whole extent (its centre ± half a step) is inside the grid's.
+    What ``regrid`` onto that grid keeps: 1 means nothing would be lost. The belief is a
+    density uniform inside each cell, so a cell counts with the fraction of its extent
+    (its centre ± half a step, taken along the MAP frame's axes) that lies inside the
+    grid's: a cell straddling the grid's edge counts in part rather than not at all (a fine
+    grid a few coarse θ cells wide would otherwise need all the mass in one θ layer).
     """
     g = belief.grid
     off = relative(belief.map_pose(), belief.cell_poses())  # (nx, ny, nθ, 3)
-    reach = _half_extent(grid) - 0.5 * np.asarray(g.step, dtype=float)
-    inside = np.ones(g.shape, dtype=bool)
-    for a in (0, 1):
-        inside &= np.abs(off[..., a]) <= reach[a] + 1e-12
-    if np.isfinite(reach[2]) and g.theta_period > 0:
-        inside &= np.abs(wrap_theta(off[..., 2], g.theta_period)) <= reach[2] + 1e-12
-    return float(belief.p[inside].sum())
+    half = _half_extent(grid)
+    step = np.asarray(g.step, dtype=float)
+    frac = np.ones(g.shape)
+    for a in (0, 1, 2):
+        if a == 2 and (not np.isfinite(half[2]) or g.theta_period == 0):
+            continue  # every angle is on the grid (C∞: θ is not resolved at all)
+        d = wrap_theta(off[..., 2], g.theta_period) if a == 2 else off[..., a]
+        s = step[a]
+        overlap = np.minimum(d + 0.5 * s, half[a]) - np.maximum(d - 0.5 * s, -half[a])
+        frac *= np.clip(overlap / s, 0.0, 1.0)
+    return float((belief.p * frac).sum())
 
 
 def regrid(belief: Belief, grid: GridSpec, origin: Sequence[float] | np.ndarray) -> Belief:

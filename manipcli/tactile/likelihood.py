@@ -47,6 +47,10 @@ class ObservationParams:
     a move that stopped on contact, so that the contact itself is not a collision.
     sensor_finger: sensor name -> finger index; a finger none of whose sensors reports a
     reading closed fully without contact (empty: the finger term is skipped).
+    finger_closed, closed_tol: per finger, (index into the encoders, closed value) of its
+    joints; a finger without a reading whose encoders are more than ``closed_tol`` (rad)
+    short of closed was stopped by a part without sensors, so its sweep (computed as if
+    nothing stopped it) is not held against any pose (empty: every such finger counts).
     prune_nats, tolerance: the reading terms are evaluated only for the x-y columns with a
     cell whose prior times the table terms is within ``prune_nats`` of the best cell,
     provided the mass so ignored is at most ``tolerance`` of the posterior normaliser
@@ -65,6 +69,15 @@ class ObservationParams:
     84 readings, fingertips 1–2 mm). With a spacing the pad is scored at the best of
     points spanning its rectangle (``pad_points``, this far apart; None: the centre, as
     the paper). A deviation from the paper (docs/tactile.md).
+    unsigned_normals: score the angle between the reading's normal and the face's as a
+    line's, min(d_n, π − d_n). pybullet resolves a fingertip that sinks more than half-way
+    into a thin convex part (a 6 mm wall, against 5 mm of position noise) from the far
+    side, and at an edge from either face, so the reading's normal is reversed while its
+    position is on the surface: at the true pose 15 % of the pitcher's fingertip readings,
+    16 % of the mug's, 11 % of the tea cup's and 9 % of the box's are more than 90° off
+    the nearest face's normal, each then ruling the true pose out by 5–13 nats. The sign
+    adds little where positions (σ 5 mm) already tell faces apart. A deviation from the
+    paper (docs/tactile.md).
     stop_match_u: a finger that closed without a reading counts against a cell (its
     ``finger_depth``) only where the cell's own stop (``first_contact_u``) is within
     this much path parameter of the observed one (both completed, or both stopped): the
@@ -78,11 +91,14 @@ class ObservationParams:
     sigma_angle: Mapping[str, float] = field(default_factory=_default_sigma_angle)
     trim_u: float = 0.05
     sensor_finger: Mapping[str, int] = field(default_factory=dict)
+    finger_closed: Mapping[int, tuple[tuple[int, float], ...]] = field(default_factory=dict)
+    closed_tol: float = 0.05
     prune_nats: float = 30.0
     tolerance: float = 1e-9
     floor_z: float | None = None
     stop_match_u: float = 0.1
     pad_spacing: float | None = 0.015
+    unsigned_normals: bool = True
 
 
 #: at most this many points per pad axis (``pad_points``): corners, mid-sides and centre.
@@ -495,6 +511,15 @@ def _profile_by_u(table: Any) -> np.ndarray | None:
     return hit
 
 
+def _closed_fully(finger: int, q: np.ndarray, params: ObservationParams) -> bool:
+    """Whether the encoders ``q`` say ``finger`` closed all the way (``finger_closed``;
+    True when the hand's closed joint values are not given)."""
+    closed = params.finger_closed.get(finger)
+    if not closed or len(q) == 0:
+        return True
+    return all(abs(float(q[j]) - v) <= params.closed_tol for j, v in closed)
+
+
 def _table_log_terms(table: Any, observation: Any, params: ObservationParams) -> np.ndarray:
     """(table cells,) float32: the swept-path and free-finger log terms on the table's grid.
 
@@ -523,9 +548,11 @@ def _table_log_terms(table: Any, observation: Any, params: ObservationParams) ->
             same = np.abs(fc - np.float32(observation.stop_u)) <= params.stop_match_u
         else:
             same = ~np.isfinite(fc)
+        q = np.asarray(observation.joints, dtype=float).reshape(-1)
         for f in range(fd.shape[1]):
-            if f not in touched:
-                out += np.where(same, c * fd[:, f] ** 2, np.float32(0))
+            if f in touched or not _closed_fully(f, q, params):
+                continue
+            out += np.where(same, c * fd[:, f] ** 2, np.float32(0))
     return out
 
 
@@ -604,6 +631,8 @@ def reading_log_terms(
     w[:, :, 3, 0] = nrm[:, 2:3]
     w *= f32(1.0 - 1e-6)
     angle = np.matmul(cells, w)[..., 0]  # (R, nθ, m): a batch of small products
+    if params.unsigned_normals:
+        np.abs(angle, out=angle)
     np.arccos(angle, out=angle)
     np.multiply(angle, angle, out=angle)
     value = cells[..., 0]  # (R, nθ, m) signed distance, a strided view

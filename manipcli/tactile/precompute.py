@@ -17,8 +17,12 @@ the points are moved into the frame of the object at each offset and the field i
 - first contact = the first sample with depth > 0, refined by interpolating the clearance
   of the sample before (``first_contact_u``); the hand stops there (or at the end);
 - at the stop pose each finger closes along ``hand.closing_path`` until one of its points is
-  within ``contact_margin`` of the surface (or it is fully closed); ``finger_depth`` is the
-  deepest penetration of the whole closing sweep, as if it had not stopped;
+  within ``contact_margin`` of the surface (or it is fully closed); ``finger_depth`` is how
+  deep the whole closing sweep, as if it had not stopped, goes into the object: its deepest
+  penetration or the distance its points travel while inside, whichever is more (a sweep
+  through a thin handle or wall penetrates at most half its thickness, and would then
+  barely count against the pose: the tactile paper's "inaccurate collision depth
+  calculations for objects with thin features", section 5.2);
 - a sensor touches when a point of its area (its link's points within the rectangle
   ``centre``/``normal``/``size``; in-plane axes: u1 the link axis least aligned with the
   normal, u2 = normal × u1) is within ``contact_margin``; its nominal location is that
@@ -566,6 +570,7 @@ def compute_table(
                 stop_k = np.zeros(n, np.int64)
                 stopped = np.zeros(n, bool)
                 fdepth = np.zeros(n, np.float32)
+                ftravel = np.zeros(n, np.float32)
                 fbound = np.full(n, -np.inf, np.float32)
                 for k in range(n_close):
                     fbound -= fdisp[f][k]
@@ -576,7 +581,13 @@ def compute_table(
                     sd = field.affine(A[todo], b[todo], finger_pts[f][k])
                     mn = sd.min(axis=1)
                     fbound[todo] = mn
+                    # the sweep's depth: how deep it goes, or how far it travels inside the
+                    # object, whichever is more (a finger through a thin handle or wall
+                    # goes no deeper than half its thickness, but travels through all of it)
+                    inside = mn < 0
                     fdepth[todo] = np.maximum(fdepth[todo], -mn)
+                    ftravel[todo[inside]] += np.float32(fdisp[f][k])
+                    fdepth[todo] = np.maximum(fdepth[todo], ftravel[todo])
                     new = (~stopped[todo]) & (mn <= contact_margin)
                     sel = todo[new]
                     stop_sd[sel] = sd[new]
