@@ -102,7 +102,7 @@ def belief_update() -> float:
     """One full belief update (transition + observation, 4 readings) on 31×31×25 (≤ 2 ms).
 
     The pad reading carries its rectangle, as the simulated hand's do, and is scored by it
-    (``likelihood.pad_points``: 3 × 3 points for the palm pad)."""
+    (``likelihood.pad_points``: 3 × 3 points for the palm pad, their mean)."""
     from manipcli.tactile.belief import update
 
     belief, action, obs, table, sdf = _setup()

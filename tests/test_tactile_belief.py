@@ -254,11 +254,15 @@ def test_a_pad_touched_at_its_end_is_scored_by_its_rectangle(box_sdf):
     obs = observation(np.eye(4), [pad], arm_contact=True, stop_u=1.5)
     true_cell = tuple(g.nearest_index(np.zeros(3))[0])
     gap = {}
-    for spacing in (None, 0.015):
-        ll = log_likelihood(b, INFO, obs, make_table(g), box_sdf,
-                            ObservationParams(pad_spacing=spacing, prune_nats=np.inf))  # fmt: skip
-        gap[spacing] = float(ll.max() - ll[true_cell])
-    assert gap[None] > 0.5 and gap[0.015] < 0.05, gap
+    for spacing, marginal in ((None, False), (0.015, False), (0.015, True)):
+        params = ObservationParams(pad_spacing=spacing, pad_marginal=marginal, prune_nats=np.inf)
+        ll = log_likelihood(b, INFO, obs, make_table(g), box_sdf, params)
+        gap[spacing, marginal] = float(ll.max() - ll[true_cell])
+    assert gap[None, False] > 0.5, gap
+    # the best point: the true pose explains it fully; the mean over the pad (the contact
+    # anywhere on it, uniformly): less than half as far from the best as at the centre
+    assert gap[0.015, False] < 0.05, gap
+    assert gap[0.015, True] < 0.5 * gap[None, False], gap
 
 
 def test_pruned_likelihood_matches_the_full_one(box_sdf):

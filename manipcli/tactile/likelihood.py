@@ -69,6 +69,12 @@ class ObservationParams:
     84 readings, fingertips 1–2 mm). With a spacing the pad is scored at the best of
     points spanning its rectangle (``pad_points``, this far apart; None: the centre, as
     the paper). A deviation from the paper (docs/tactile.md).
+    pad_marginal: a pad's term is −log of the mean of exp(−term) over its points (the
+    contact anywhere on the pad, uniformly), not the best point's: measured at high
+    uncertainty (rrg-info, 0.97, 100 trials) against the best point and the paper's centre,
+    the cooler 94 / 77 / 95, the drill 96 / 95 / 91, the box 93 / 93 / 95, and the tea cup
+    at low uncertainty 59 / 63 / 66. The best point let a pad on the cooler's carry handle
+    fit poses all along the pad.
     unsigned_normals: score the angle between the reading's normal and the face's as a
     line's, min(d_n, π − d_n). pybullet resolves a fingertip that sinks more than half-way
     into a thin convex part (a 6 mm wall, against 5 mm of position noise) from the far
@@ -99,6 +105,7 @@ class ObservationParams:
     stop_match_u: float = 0.1
     pad_spacing: float | None = 0.015
     unsigned_normals: bool = True
+    pad_marginal: bool = True
 
 
 #: at most this many points per pad axis (``pad_points``): corners, mid-sides and centre.
@@ -653,6 +660,14 @@ def reading_log_terms(
     terms = (0.5 / sp**2).astype(f32)[:, None] * d2.reshape(R, -1)
     terms += (0.5 / sa**2).astype(f32)[:, None] * angle.reshape(R, -1)
     starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    if params.pad_marginal:
+        # the contact anywhere on the pad, uniformly: −log mean_k exp(−t_k) per reading
+        best = np.minimum.reduceat(terms, starts, axis=0)
+        counts = np.diff(np.r_[starts, len(terms)]).astype(f32)
+        ex = np.exp(np.repeat(best, np.diff(np.r_[starts, len(terms)]), axis=0) - terms)
+        mean = np.add.reduceat(ex, starts, axis=0) / counts[:, None]
+        total = (best - np.log(mean)).sum(axis=0)
+        return -total.reshape(nt, m).T.astype(np.float64)
     total = np.minimum.reduceat(terms, starts, axis=0).sum(axis=0)
     return -total.reshape(nt, m).T.astype(np.float64)
 
