@@ -66,9 +66,9 @@ class ObservationParams:
     scores it at its centre with a σ of 1 cm; a pad touched near one end of its 4.5 cm
     then reads 1–2 cm off the surface at the true pose, every time, which biases the
     belief (the tea cup's rim: a distal pad's centre 12 mm from the field on average over
-    84 readings, fingertips 1–2 mm). With a spacing the pad is scored at the best of
-    points spanning its rectangle (``pad_points``, this far apart; None: the centre, as
-    the paper). A deviation from the paper (docs/tactile.md).
+    84 readings, fingertips 1–2 mm). With a spacing the pad is scored over points
+    spanning its rectangle (``pad_points``, this far apart; how: ``pad_marginal``; None:
+    the centre, as the paper). A deviation from the paper (docs/tactile.md).
     pad_marginal: a pad's term is −log of the mean of exp(−term) over its points (the
     contact anywhere on the pad, uniformly), not the best point's: measured at high
     uncertainty (rrg-info, 0.97, 100 trials) against the best point and the paper's centre,
@@ -578,7 +578,7 @@ def reading_log_terms(
     (z is shared by the estimate's and the object's frames, so every cell queries the same
     horizontal plane of the field). The nearest face f* is the field's zero set:
     d_f = |SDF(l_i)|; its normal is the SDF's gradient there, and d_n the angle between
-    n_i and that normal.
+    n_i and that normal (as lines with ``unsigned_normals``).
 
     The field is read at a sample of ``SdfSampler.rows`` (1 mm apart): the one at
     round(R(-θ) l_i) - round(R(-θ) t_e), in fine cells, so that the second part is
@@ -656,20 +656,17 @@ def reading_log_terms(
         total = (0.5 / sp**2).astype(f32) @ d2.reshape(R, -1)
         total += (0.5 / sa**2).astype(f32) @ angle.reshape(R, -1)
         return -total.reshape(nt, m).T.astype(np.float64)
-    # a pad's term is that of its best point (owner is sorted: one run per reading)
+    # a pad's points, one run per reading (owner is sorted): their mean, or the best
     terms = (0.5 / sp**2).astype(f32)[:, None] * d2.reshape(R, -1)
     terms += (0.5 / sa**2).astype(f32)[:, None] * angle.reshape(R, -1)
     starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    best = np.minimum.reduceat(terms, starts, axis=0)
     if params.pad_marginal:
         # the contact anywhere on the pad, uniformly: −log mean_k exp(−t_k) per reading
-        best = np.minimum.reduceat(terms, starts, axis=0)
-        counts = np.diff(np.r_[starts, len(terms)]).astype(f32)
-        ex = np.exp(np.repeat(best, np.diff(np.r_[starts, len(terms)]), axis=0) - terms)
-        mean = np.add.reduceat(ex, starts, axis=0) / counts[:, None]
-        total = (best - np.log(mean)).sum(axis=0)
-        return -total.reshape(nt, m).T.astype(np.float64)
-    total = np.minimum.reduceat(terms, starts, axis=0).sum(axis=0)
-    return -total.reshape(nt, m).T.astype(np.float64)
+        sizes = np.diff(np.r_[starts, len(terms)])
+        ex = np.exp(np.repeat(best, sizes, axis=0) - terms)
+        best = best - np.log(np.add.reduceat(ex, starts, axis=0) / sizes.astype(f32)[:, None])
+    return -best.sum(axis=0).reshape(nt, m).T.astype(np.float64)
 
 
 def log_likelihood(
