@@ -565,8 +565,8 @@ def test_reading_terms_read_the_field_within_a_millimetre_per_axis(box_sdf):
     T_est = T_planar(0.2, -0.1, 0.4)
     r = reading(T_est, (0.05, 0.01, 0.013), (1, 0, 0))  # on the +x face
     obs = observation(T_est, [r], arm_contact=True)
-    # the angle's σ so wide that its term vanishes: the term is -d_f² / 2σ_pos²
-    params = ObservationParams(sigma_angle={"fingertip": 1e6, "pad": 1e6})
+    # the angle's σ so wide that its term vanishes, no offset: the term is -d_f² / 2σ_pos²
+    params = ObservationParams(sigma_angle={"fingertip": 1e6, "pad": 1e6}, reading_offset=0.0)
     geo = cell_geometry(b, obs, make_table(g))
     terms = reading_log_terms(geo, np.arange(g.n[0] * g.n[1]), obs, box_sdf, params)
     d = np.sqrt(-2 * 0.005**2 * terms).ravel()
@@ -708,3 +708,28 @@ def test_a_reading_with_a_reversed_normal_is_scored_as_a_line(box_sdf):
 
     assert lik(reversed_, True) == pytest.approx(lik(right, True), abs=1e-3)
     assert lik(reversed_, False) < lik(right, False) - 10.0
+
+
+def test_a_reading_is_expected_a_collision_margin_outside_the_surface(box_sdf):
+    # pybullet reports a contact on the collision shape, the mesh grown by its margin: a
+    # fingertip on the +x face reads 1 mm outside it, and that is what fits the true pose
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    hx = BOX[0] / 2
+    cell = tuple(g.nearest_index(np.zeros(3))[0])
+    table = make_table(g)
+
+    def lik(x, offset):
+        params = ObservationParams(reading_offset=offset)
+        contacts = [reading(np.eye(4), (x, 0.0, 0.02), (1, 0, 0))]
+        obs = observation(np.eye(4), contacts, arm_contact=True, stop_u=1.5)
+        return log_likelihood(b, INFO, obs, table, box_sdf, params)[cell]
+
+    margin = ObservationParams().reading_offset
+    assert margin == pytest.approx(0.001)
+    assert lik(hx + margin, margin) == pytest.approx(lik(hx, 0.0), abs=1e-3)
+    # one reading on the face is now a margin off what is expected (σ 5 mm: 0.02 nats,
+    # which the tens of readings of an episode add up)
+    nats = 0.5 * (margin / ObservationParams().sigma_position["fingertip"]) ** 2
+    assert lik(hx + margin, margin) - lik(hx, margin) == pytest.approx(nats, rel=0.2)
+    assert lik(hx, 0.0) - lik(hx + margin, 0.0) == pytest.approx(nats, rel=0.2)

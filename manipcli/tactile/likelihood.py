@@ -84,6 +84,15 @@ class ObservationParams:
     the nearest face's normal, each then ruling the true pose out by 5–13 nats. The sign
     adds little where positions (σ 5 mm) already tell faces apart. A deviation from the
     paper (docs/tactile.md).
+    reading_offset: a reading's expected signed distance from the object's surface (m),
+    subtracted before scoring. pybullet reports a contact on an object's collision shape,
+    which is its mesh grown by a collision margin: a sphere held 1 mm off the box's face
+    reports distance 0 and its point 1 mm outside the face. Measured at the true pose, the
+    fingertip readings sit 1.5–2.8 mm outside the field on average for every object (the
+    margin, and noise carried round convex edges); scored as if centred on the surface
+    they pull the estimate outwards from each touched face, and on a wall pinched from both
+    sides (the tea cup's rim) both pulls point the same way. A deviation from the paper
+    (docs/tactile.md).
     stop_match_u: a finger that closed without a reading counts against a cell (its
     ``finger_depth``) only where the cell's own stop (``first_contact_u``) is within
     this much path parameter of the observed one (both completed, or both stopped): the
@@ -106,6 +115,7 @@ class ObservationParams:
     pad_spacing: float | None = 0.015
     unsigned_normals: bool = True
     pad_marginal: bool = True
+    reading_offset: float = 0.001
 
 
 #: at most this many points per pad axis (``pad_points``): corners, mid-sides and centre.
@@ -650,6 +660,8 @@ def reading_log_terms(
         value = value.copy()
         for r, e in extra.items():
             value[r] += e
+    if params.reading_offset:
+        value = value - f32(params.reading_offset)
     d2 = np.multiply(value, value)
     if len(pos) == len(readings):  # one point per reading
         # Σ_r d_f²/2σ_pos,r² + d_n²/2σ_ang,r²: two products over the readings
