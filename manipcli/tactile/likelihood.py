@@ -672,12 +672,21 @@ def reading_log_terms(
     terms = (0.5 / sp**2).astype(f32)[:, None] * d2.reshape(R, -1)
     terms += (0.5 / sa**2).astype(f32)[:, None] * angle.reshape(R, -1)
     starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
-    best = np.minimum.reduceat(terms, starts, axis=0)
-    if params.pad_marginal:
-        # the contact anywhere on the pad, uniformly: −log mean_k exp(−t_k) per reading
-        sizes = np.diff(np.r_[starts, len(terms)])
-        ex = np.exp(np.repeat(best, sizes, axis=0) - terms)
-        best = best - np.log(np.add.reduceat(ex, starts, axis=0) / sizes.astype(f32)[:, None])
+    sizes = np.diff(np.r_[starts, len(terms)])
+    # per reading: a fingertip's row as it is; a pad's run reduced alone (numpy's reduceat
+    # over all the rows costs 5 times as much, for the same numbers)
+    best = np.empty((len(starts), terms.shape[1]), f32)
+    for i, (a, n) in enumerate(zip(starts, sizes, strict=True)):
+        if n == 1:
+            best[i] = terms[a]
+            continue
+        run = terms[a : a + n]
+        b = run.min(axis=0)
+        if params.pad_marginal:
+            # the contact anywhere on the pad, uniformly: −log mean_k exp(−t_k)
+            mean = np.add.reduceat(np.exp(b - run), [0], axis=0)[0] / f32(n)
+            b = b - np.log(mean)
+        best[i] = b
     return -best.sum(axis=0).reshape(nt, m).T.astype(np.float64)
 
 
