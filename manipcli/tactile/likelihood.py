@@ -140,8 +140,9 @@ def _reading_points(readings, params: ObservationParams):
     """The points each reading is scored at: positions (P, 3), outward normals (P, 3),
     σ_pos and σ_ang (P,), and the reading each point belongs to (P,). A fingertip (or a
     pad without ``half_axes``, or ``pad_spacing`` None) is one point; a pad is its
-    rectangle (``pad_points``), scored by its best point, and its normal is reversed
-    (``manipcli.tactile.observation``'s conventions)."""
+    rectangle (``pad_points``), scored by the mean likelihood of its points or the best
+    (``pad_marginal``), and its normal is reversed (``manipcli.tactile.observation``'s
+    conventions)."""
     pos, nrm, owner, sp, sa = [], [], [], [], []
     for i, r in enumerate(readings):
         p = np.asarray(r.position, dtype=float)[None]
@@ -587,7 +588,8 @@ def reading_log_terms(
     (l_i, n_i) is moved into the object frame at the cell's offset e: R(-θ_e)(l_i - t_e)
     (z is shared by the estimate's and the object's frames, so every cell queries the same
     horizontal plane of the field). The nearest face f* is the field's zero set:
-    d_f = |SDF(l_i)|; its normal is the SDF's gradient there, and d_n the angle between
+    d_f = SDF(l_i) − ``reading_offset`` (signed: a reading is expected that far outside
+    the surface); f*'s normal is the SDF's gradient there, and d_n the angle between
     n_i and that normal (as lines with ``unsigned_normals``).
 
     The field is read at a sample of ``SdfSampler.rows`` (1 mm apart): the one at
