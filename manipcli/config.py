@@ -120,6 +120,11 @@ class RecordGraspConfig(Section):
     pregrasp_offset: float = Field(
         0.10, gt=0, description="Retreat of the pregrasp along the approach (m)."
     )
+    pregrasp_from: Literal["approach", "above"] = Field(
+        "approach",
+        description="Where an explicit grasp's pregrasp lies: back along the hand's approach, "
+        "or straight above the grasp (the hand comes down vertically onto a tilted grasp).",
+    )
     postgrasp_lifts: list[float] = Field(
         [0.05, 0.10, 0.15], description="Heights of the postgrasp lifts above the grasp (m)."
     )

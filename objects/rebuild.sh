@@ -73,6 +73,13 @@ for name in "${names[@]}"; do
            --verify --runs-dir "$runs" -q ;;
     cup) manip record-grasp cup --hand barrett --grasp "-0.0465 0 0.15 3.14159 0 -1.5708" \
            --verify --runs-dir "$runs" -q ;;
+    # the tea cup's sampled wall pinch (sampled-14 with --seed 1), tilted 13.6° along the
+    # wall's taper, come down to straight from above: along its own approach the inner
+    # fingers slide down beside the wall and meet the rim when the cup is a few mm off
+    # (docs/tactile.md); the goal regions below make it the goal grasp
+    teacup) manip record-grasp teacup --hand barrett \
+           --grasp "-0.05102 -0.05394 0.13667 2.90435 0 2.40528" --pregrasp-from above \
+           --verify --runs-dir "$runs" -q ;;
     cooler) manip record-grasp cooler --hand barrett --grasp "0 0.02 0.29 1.5708 0 0" \
            --pregrasp-offset 0.25 --verify --runs-dir "$runs" -q ;;
     # the pitcher pinched on its side wall from above (F3 inside, F1/F2 outside), fingers

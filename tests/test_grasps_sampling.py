@@ -160,3 +160,13 @@ def test_default_proxy_spans_the_opening() -> None:
     finger_centres = proxy.poses[1:, 1, 3]
     inner = np.abs(finger_centres) - 0.5 * proxy.sizes[1:, 1]
     np.testing.assert_allclose(inner, 0.05)
+
+
+def test_a_pregrasp_from_above_is_the_grasp_raised_straight_up() -> None:
+    T, pre = explicit_grasp("0.01 0.02 0.2 2.9 0 1.2", 0.07, "above")
+    np.testing.assert_allclose(pre[:3, :3], T[:3, :3])
+    np.testing.assert_allclose(pre[:3, 3], T[:3, 3] + [0.0, 0.0, 0.07])
+    # the tilted grasp's own approach would have come in at a slant
+    assert np.linalg.norm(pregrasp_from_grasp(T, 0.07)[:2, 3] - T[:2, 3]) > 0.01
+    with pytest.raises(BadInput, match="pregrasp direction"):
+        pregrasp_from_grasp(T, 0.07, "sideways")

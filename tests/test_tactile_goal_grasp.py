@@ -76,3 +76,35 @@ def test_judge_order():
     assert judge({**base, "held": False, "inside": False}) == "outside goal region"
     assert judge({**base, "short": True, "inside": False}) == "stopped short"
     assert judge({**base, "tilt": 1.0, "short": True}) == "knocked over"
+
+
+def test_a_tilted_rim_pinch_come_down_vertically_is_not_stopped_by_the_rim():
+    # the tea cup's wall pinch, tilted 13.6° along its wall's taper: come in along its own
+    # approach, the inner fingers slide down beside the wall and meet the rim when the cup
+    # is 4 mm off (the hand stops early, and the grasp lands twice as far off); come
+    # straight down they clear it
+    resolved = resolve(env={})
+    model = library.find_object("teacup", resolved)
+    hand = BarrettHand(BarrettHand.Config())
+    pose = "-0.05102 -0.05394 0.13667 2.90435 0 2.40528"
+    seen = {}
+    for source in ("approach", "above"):
+        config = resolved.config.record_grasp.model_copy(update={"pregrasp_from": source})
+        grasp = record_grasps(
+            model, hand, explicit=[pose], config=config, rng=np.random.default_rng(0)
+        ).kept[0]
+        db = GraspDatabase(object="teacup", object_hash=model.input_hash, grasps=[grasp])
+        payload = goal_grasp_payload(
+            object_name="teacup",
+            object_root=model.root,
+            hand_cls=BarrettHand,
+            hand_config=hand.config.model_dump(mode="json"),
+            wrt=goal_wrt(model, hand, db, resolved.config.tactile.wrt),
+            sim_config=SimConfig(),
+            error=(0.0, 0.004, 0.0),
+        )
+        r = goal_grasp_trial(Trial(index=0, seed=0, payload=payload))
+        assert r["kept"], r
+        seen[source] = np.abs(np.asarray(r["error_seen"][:2]) - [0.0, 0.004]).max()
+    assert seen["approach"] > 0.003
+    assert seen["above"] < 0.001

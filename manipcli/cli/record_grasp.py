@@ -314,6 +314,7 @@ def _set_goal_region(inv: Invocation, model, db, hand_obj, text: str) -> dict:
         "executor_name": "executor.name",
         "scheduler": "executor.scheduler",
         "pregrasp_offset": "record_grasp.pregrasp_offset",
+        "pregrasp_from": "record_grasp.pregrasp_from",
     },
 )
 def record_grasp(
@@ -325,6 +326,12 @@ def record_grasp(
     ),
     pregrasp_offset: float | None = typer.Option(
         None, "--pregrasp-offset", help="Pregrasp retreat along the approach (m)."
+    ),
+    pregrasp_from: str | None = typer.Option(
+        None,
+        "--pregrasp-from",
+        help="Where a --grasp's pregrasp lies: 'approach' (back along the hand's approach) "
+        "or 'above' (straight above: the hand comes down vertically onto a tilted grasp).",
     ),
     preshape: str | None = typer.Option(
         None,

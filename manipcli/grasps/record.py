@@ -136,7 +136,8 @@ def record_grasps(
         )
 
     candidates: list[Grasp] = []
-    parsed = [explicit_grasp(text, offset) for text in explicit]  # all errors before any work
+    # all errors before any work
+    parsed = [explicit_grasp(text, offset, config.pregrasp_from) for text in explicit]
     explicit_names = unique_names(taken_names, "g", len(parsed))
     for name, (T_grasp, T_pre) in zip(explicit_names, parsed, strict=True):
         candidates.append(make(name, T_grasp, T_pre, "explicit"))

@@ -58,22 +58,42 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def pregrasp_from_grasp(T_obj_grasp: np.ndarray, pregrasp_offset: float) -> np.ndarray:
-    """(4, 4) pregrasp: the grasp moved back by ``pregrasp_offset`` m along its own -z."""
+def pregrasp_from_grasp(
+    T_obj_grasp: np.ndarray, pregrasp_offset: float, source: str = "approach"
+) -> np.ndarray:
+    """(4, 4) pregrasp ``pregrasp_offset`` m from the grasp: moved back along the hand's
+    own -z (``source`` "approach"), or raised straight up in the object frame ("above"),
+    so that the hand comes straight down onto a tilted grasp."""
     if not np.isfinite(pregrasp_offset) or pregrasp_offset <= 0:
         raise BadInput(
             f"pregrasp offset {pregrasp_offset} must be a positive distance in metres",
             "give --pregrasp-offset D with D > 0, e.g. 0.1",
         )
+    if source not in PREGRASP_SOURCES:
+        raise BadInput(
+            f"unknown pregrasp direction {source!r}",
+            f"use one of: {', '.join(PREGRASP_SOURCES)}",
+        )
+    T = np.asarray(T_obj_grasp, dtype=float)
+    if source == "above":
+        up = T.copy()
+        up[2, 3] += float(pregrasp_offset)
+        return up
     back = np.eye(4)
     back[2, 3] = -float(pregrasp_offset)
-    return np.asarray(T_obj_grasp, dtype=float) @ back
+    return T @ back
 
 
-def explicit_grasp(text: str, pregrasp_offset: float) -> tuple[np.ndarray, np.ndarray]:
+#: where a pregrasp lies from its grasp (``pregrasp_from_grasp``)
+PREGRASP_SOURCES = ("approach", "above")
+
+
+def explicit_grasp(
+    text: str, pregrasp_offset: float, source: str = "approach"
+) -> tuple[np.ndarray, np.ndarray]:
     """(``T_obj_grasp``, ``T_obj_pregrasp``), each (4, 4), of an explicit ``--grasp``."""
     T = parse_grasp(text)
-    return T, pregrasp_from_grasp(T, pregrasp_offset)
+    return T, pregrasp_from_grasp(T, pregrasp_offset, source)
 
 
 # --------------------------------------------------------------------------------------
