@@ -58,6 +58,10 @@ def _is_float(text: str) -> bool:
     return True
 
 
+#: where a pregrasp lies from its grasp (``pregrasp_from_grasp``)
+PREGRASP_SOURCES = ("approach", "above")
+
+
 def pregrasp_from_grasp(
     T_obj_grasp: np.ndarray, pregrasp_offset: float, source: str = "approach"
 ) -> np.ndarray:
@@ -82,10 +86,6 @@ def pregrasp_from_grasp(
     back = np.eye(4)
     back[2, 3] = -float(pregrasp_offset)
     return T @ back
-
-
-#: where a pregrasp lies from its grasp (``pregrasp_from_grasp``)
-PREGRASP_SOURCES = ("approach", "above")
 
 
 def explicit_grasp(
