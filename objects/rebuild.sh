@@ -108,12 +108,13 @@ for name in "${names[@]}"; do
   # whose tolerated errors are no box (docs/tactile.md, "Goal regions"): the goal grasp
   # tried on a grid of errors, the set it holds becomes its region (~10 min each)
   case "$name" in
-    box|cup|drill|teacup|pitcher|bottle)
+    box|cup|drill|pitcher|bottle)
       manip record-grasp "$name" --hand barrett --goal-region map --runs-dir "$runs" -q ;;
-    # the mug's wall pinch holds at yaw errors up to π (a round body, the handle on the far side
-    # from the pinch): yaw tried to 3 rad alone and over ±π on the grid (~8 min)
-    mug)
-      manip record-grasp mug --hand barrett --goal-region map \
+    # the mug's and the tea cup's wall pinches hold at yaw errors up to π (a round body, the
+    # handle clear of the pinch): yaw tried to 3 rad alone and over ±π on the grid (~8 min;
+    # tried only to ±0.75 rad, the tea cup's set held at every yaw tried, docs/tactile.md)
+    mug|teacup)
+      manip record-grasp "$name" --hand barrett --goal-region map \
         --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells=9x9x13 \
         --runs-dir "$runs" -q ;;
     cooler)

@@ -331,6 +331,23 @@ def test_a_free_finger_says_nothing_where_the_cell_itself_stopped_elsewhere():
     np.testing.assert_array_equal(done[early], 0.0)
 
 
+def test_a_free_finger_counts_where_the_cell_stops_just_short_of_the_end():
+    # the tea cup's goal grasp comes down beside its wall: at the right pose its model
+    # stops 0.02 before the path's end (u = 2.0 here), where the hand is all but at its
+    # grasp pose, so a grasp that completed and closed on nothing rules those cells out
+    g = GridSpec.from_uncertainty(LOW_UNCERTAINTY)
+    b = initial_belief(g, (0.0, 0.0, 0.0), LOW_UNCERTAINTY)
+    table = make_table(g)
+    table.finger_depth[..., 2] = 0.03
+    x = g.centres()[..., 0]
+    table.first_contact_u[x < 0.0] = 2.0 - 0.02  # just short of the end
+    table.first_contact_u[x < -0.01] = 1.5  # far short: the hand stopped elsewhere
+    params = ObservationParams(sensor_finger={"f1_tip": 0, "f3_tip": 2})
+    done = log_likelihood(b, INFO, observation(np.eye(4)), table, None, params)
+    assert np.all(done[x >= -0.01] < -10.0)
+    np.testing.assert_array_equal(done[x < -0.01], 0.0)
+
+
 def test_a_reading_pushed_below_the_base_by_noise_is_scored_against_the_side(box_sdf):
     # a fingertip on the +x face 3 mm above the table, read 4 mm too low (1 mm below the
     # base) and with the face's normal: as read, the nearest face is the base, whose

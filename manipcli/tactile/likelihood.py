@@ -95,10 +95,13 @@ class ObservationParams:
     (docs/tactile.md).
     stop_match_u: a finger that closed without a reading counts against a cell (its
     ``finger_depth``) only where the cell's own stop (``first_contact_u``) is within
-    this much path parameter of the observed one (both completed, or both stopped): the
-    sweep was computed from the cell's stop pose and says nothing about a hand that
-    stopped elsewhere, which the readings explain (a fingertip on a rim that the model's
-    fingertip passes by 2 mm would otherwise rule out the right pose by 20 nats).
+    this much path parameter of the observed one (a move that completed stopped at the
+    path's end): the sweep was computed from the cell's stop pose and says nothing about a
+    hand that stopped elsewhere, which the readings explain (a fingertip on a rim that the
+    model's fingertip passes by 2 mm would otherwise rule out the right pose by 20 nats).
+    A cell whose model stops just short of the end matches a move that completed: the tea
+    cup's goal grasp comes down beside its wall and its model stops 0.02 before the end,
+    so a grasp that closed on nothing 10 cm away had left its own MAP in place.
     """
 
     sigma_depth: float = 0.005
@@ -561,11 +564,12 @@ def _table_log_terms(table: Any, observation: Any, params: ObservationParams) ->
         fd = fd.reshape(-1, fd.shape[-1])
         # A finger's sweep was computed from the cell's own stop; it says nothing about a
         # hand that stopped elsewhere (a fingertip on a rim the model's passes by 2 mm)
-        fc = np.asarray(table.first_contact_u, dtype=np.float32).reshape(-1)
-        if observation.arm_contact:
-            same = np.abs(fc - np.float32(observation.stop_u)) <= params.stop_match_u
-        else:
-            same = ~np.isfinite(fc)
+        # (a move that completed stopped at the path's end: a cell whose model stops just
+        # short of it ends where the hand did, and its sweep holds)
+        u_end = np.float32(np.asarray(table.path_u, dtype=float)[-1])
+        fc = np.minimum(np.asarray(table.first_contact_u, dtype=np.float32).reshape(-1), u_end)
+        u_obs = np.float32(observation.stop_u) if observation.arm_contact else u_end
+        same = np.abs(fc - u_obs) <= params.stop_match_u
         q = np.asarray(observation.joints, dtype=float).reshape(-1)
         for f in range(fd.shape[1]):
             if f in touched or not _closed_fully(f, q, params):
