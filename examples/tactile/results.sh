@@ -7,8 +7,8 @@
 #
 # Figures 7 and 8: every built-in tactile object, open-loop, rrg-goal and rrg-info
 # (depth 2, as the paper), at low (1 cm, 1 cm, 3°) and high (5 cm, 5 cm, 30°) uncertainty,
-# at the paper's target success of 0.9; and rrg-info again at 0.97 (docs/tactile.md, "The
-# target success and the success targets": 2,000 more episodes, about 2,500 s of CPU).
+# at the paper's target success of 0.9; and rrg-info again at 0.99 (docs/tactile.md, "The
+# target success and the success targets": 2,000 more episodes, about 3,000 s of CPU).
 # Figure 9: the drill at high uncertainty, rrg-goal, rrg-info at depths 1, 2, 3 and
 # rrg-info-entropy, with the target success varied from 10% to 90%.
 # A mesh object: a pentagonal prism written here as an OBJ file (not in the repository),
@@ -88,9 +88,10 @@ for object in "${objects[@]}"; do
         --uncertainty "$level"
     done
     # manip's risk is calibrated (success ≈ 1 − ρ at the end), so the paper's 0.9 target
-    # succeeds about 90 %; the issue's 97 % / 95 % targets are measured at 0.97
-    run "$object-$level-rrg-info-0.97" --object "$object" --strategy rrg-info --depth 2 \
-      --uncertainty "$level" --target-success 0.97
+    # succeeds about 90 %; the issue's 97 % / 95 % targets are measured at 0.99 (at 0.97
+    # a calibrated risk succeeds 97 % on average, below it half the time)
+    run "$object-$level-rrg-info-0.99" --object "$object" --strategy rrg-info --depth 2 \
+      --uncertainty "$level" --target-success 0.99
   done
 done
 
