@@ -172,6 +172,24 @@ def test_entropy_variant_prefers_the_entropy_reducing_wrt():
     assert la.expected_leaf(belief, "info-t", "entropy") < belief.entropy() - 0.5
 
 
+def test_rrg_info_does_not_run_again_a_wrt_that_changed_nothing_at_this_map():
+    # info-xy is the lookahead's choice; run, it left the belief as it was (an action that
+    # passed beside the object): at the same MAP it is not chosen again, the next best is
+    locations = {"goal": _const, "info-none": _const, "info-xy": _xy}
+    ctx, belief = strategy_context(locations, sigma=(0.02, 0.02, 1e-4))
+    s = strategy("rrg-info")
+    first = s.choose(belief, [], ctx)
+    assert first.action == "info-xy" and first.info["stale"] == []
+    again = s.choose(belief, ["info-xy"], ctx)
+    assert again.action != "info-xy" and again.info["stale"] == ["info-xy"]
+    assert again.info["values"] == first.info["values"]  # the lookahead still rates it best
+    # a belief that moved clears it
+    moved = belief.with_p(np.roll(belief.p, 2, axis=0))
+    assert s.choose(moved, ["info-xy", again.action], ctx).action == "info-xy"
+    # and a new episode (no history) starts with nothing stale
+    assert s.choose(belief, [], ctx).action == "info-xy"
+
+
 def test_decisions_are_deterministic():
     decisions = []
     for _ in range(2):
