@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from manipcli.tactile.belief import risk
@@ -89,10 +90,11 @@ class RRGInfo(Strategy):
         engine = self.lookahead(belief, ctx)
         engine.nodes = 0
         values = engine.evaluate(belief, self.config.depth, self.config.leaf)
-        stale = self._stale(belief, history, ctx)
+        pose, r = belief.map_pose(), risk(belief, ctx.goal_region)
+        stale = self._stale(pose, r, history, ctx)
         # least value; ties: the goal WRT first, then by name (deterministic)
         best = min(values, key=lambda a: (a in stale, values[a], a != ctx.goal, a))
-        self._last = (belief.map_pose(), best, risk(belief, ctx.goal_region))
+        self._last = (pose, best, r)
         info = {
             "reason": "lookahead",
             "depth": self.config.depth,
@@ -103,29 +105,22 @@ class RRGInfo(Strategy):
         }
         return Decision(best, float(values[best]), time.perf_counter() - t0, info)
 
-    def _stale(self, belief, history: list[str], ctx: DecisionContext) -> set[str]:
+    def _stale(self, pose, r: float, history: list[str], ctx: DecisionContext) -> set[str]:
         """The WRTs not to run again at this MAP: each ran at it last and left the belief
         where it was (the same MAP, the risk within ``STALE_RISK``). The world is
         deterministic, so the same WRT at the same pose would give the same observation
         and change nothing again, while the lookahead, from the same belief, would choose
         it again (an information WRT passing beside a pitcher 11 cm off, seven times).
         The goal WRT is never stale; a MAP that moves clears the set. A deviation from
-        the paper (docs/tactile.md)."""
-        import numpy as np
-
+        the paper (docs/tactile.md). pose, r: the belief's MAP pose and risk now."""
         if not history or getattr(self, "_last", None) is None:
             self._stale_set: set[str] = set()
             self._last = None
             return self._stale_set
-        pose, action, before = self._last
-        moved = not np.allclose(belief.map_pose(), pose, atol=1e-9)
-        if moved:
+        last_pose, action, before = self._last
+        if not np.allclose(pose, last_pose, atol=1e-9):  # the MAP moved
             self._stale_set = set()
-        elif (
-            history[-1] == action
-            and action != ctx.goal
-            and abs(risk(belief, ctx.goal_region) - before) < STALE_RISK
-        ):
+        elif history[-1] == action and action != ctx.goal and abs(r - before) < STALE_RISK:
             self._stale_set.add(action)
         return self._stale_set
 
