@@ -260,3 +260,44 @@ def test_markdown_report_links_figures_in_the_plots_folder(tmp_path):
     assert sorted(links) == sorted(f"../figures/{Path(p).name}" for p in written["figures"])
     assert all((report.parent / link).read_bytes().startswith(PNG) for link in links)
     assert not (tmp_path / "docs" / "results_files").exists()
+
+
+def test_charts_of_every_group_are_left_out_when_too_crowded_to_read(tmp_path):
+    """The report's 100-odd conditions: one chart with a bar, a line or a histogram per
+    group has more colours than can be told apart. The generic success and failures charts
+    are then left out (the tables carry every group, the paper's split charts remain)
+    and the timing histograms pool the groups; a handful of groups keep them all."""
+    from matplotlib.figure import Figure
+
+    def names(section):
+        return {f.name for f in section.figures}
+
+    few = tmp_path / "few"
+    for i, strategy in enumerate(("open-loop", "rrg-goal")):
+        tactile_run(few, strategy, [True, False, True], seed=300 + i)
+    (section,) = analyse(load_runs([str(few)]))
+    assert {"simulate-tactile-success", "simulate-tactile-failures"} <= names(section)
+
+    many = tmp_path / "many"
+    seed = iter(range(400, 500))
+    objects = [f"obj{i}" for i in range(plots.MAX_SERIES // 2 + 1)]
+    for obj in objects:
+        for strategy in ("open-loop", "rrg-goal", "rrg-info"):
+            for level in ("low", "high"):
+                tactile_run(many, strategy, [True, False], next(seed), obj=obj, uncertainty=level)
+    (section,) = analyse(load_runs([str(many)]))
+    groups = section.data["groups"]
+    assert len(groups) == 6 * len(objects) > plots.MAX_BARS
+    assert plots.series_count(groups, section.data["keys"]) <= plots.MAX_SERIES  # by object
+    got = names(section)
+    # x: objects, colour: strategy — readable, so drawn; one bar per group: not
+    assert "simulate-tactile-success" in got and "simulate-tactile-failures" not in got
+    assert {"simulate-tactile-success-low", "simulate-tactile-success-high"} <= got
+    # one line per object, strategy and level: more than a legend can tell apart
+    assert plots.line_count(groups, section.data["keys"]) > plots.MAX_SERIES
+    assert "simulate-tactile-success-vs-actions" not in got
+    timings = next(f for f in section.figures if f.name == "simulate-tactile-timings")
+    fig = Figure()
+    timings.draw(fig)
+    for ax in fig.axes:
+        assert len(ax.patches) == 1  # one pooled histogram per timing field

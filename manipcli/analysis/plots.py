@@ -88,6 +88,30 @@ def success_rates(fig, groups: list[dict], keys: list[str], level: str) -> None:
 
 ALONG_LINE = ("target_success",)  # keys that move a point along its line, not a new line
 
+#: a chart draws at most this many series (bars of one colour, lines, histograms): beyond
+#: it the legend no longer fits and the colours repeat, so the generic charts are left out
+#: (the tables give every group) and timing histograms pool the groups
+MAX_SERIES = 12
+#: at most this many groups' bars in one failures chart (one labelled bar per group)
+MAX_BARS = 30
+
+
+def series_count(groups: list[dict], keys: list[str]) -> int:
+    """How many series ``success_rates`` would draw for these groups."""
+    return len(_series([g for g in groups if g.get("n")], keys)[1])
+
+
+def line_count(groups: list[dict], keys: list[str]) -> int:
+    """How many lines ``success_vs_actions`` would draw for these groups."""
+    line_keys = [k for k in keys if k not in ALONG_LINE]
+    return len(
+        {
+            tuple(_label(g["label"].get(k)) for k in line_keys)
+            for g in groups
+            if g.get("n") and g.get("actions", {}).get("n")
+        }
+    )
+
 
 def success_vs_actions(
     fig, groups: list[dict], keys: list[str], annotate: str | None = None

@@ -517,14 +517,19 @@ class TrialKind(Kind):
         stem = self.name
         level = f"{100 * options.confidence:g}%"
         if fields["success"] and any(g.get("n") for g in groups):
-            out.append(
-                Figure(
-                    f"{stem}-success",
-                    f"{self.name}: success rate with {level} {options.interval} intervals",
-                    lambda fig: plots.success_rates(fig, groups, keys, level),
+            if plots.series_count(groups, keys) <= plots.MAX_SERIES:
+                out.append(
+                    Figure(
+                        f"{stem}-success",
+                        f"{self.name}: success rate with {level} {options.interval} intervals",
+                        lambda fig: plots.success_rates(fig, groups, keys, level),
+                    )
                 )
-            )
-            if fields["actions"] and any(g.get("actions", {}).get("n") for g in groups):
+            if (
+                fields["actions"]
+                and any(g.get("actions", {}).get("n") for g in groups)
+                and plots.line_count(groups, keys) <= plots.MAX_SERIES
+            ):
                 out.append(
                     Figure(
                         f"{stem}-success-vs-actions",
@@ -532,7 +537,11 @@ class TrialKind(Kind):
                         lambda fig: plots.success_vs_actions(fig, groups, keys),
                     )
                 )
-            if fields["failure"] and any(g.get("failures") for g in groups):
+            if (
+                fields["failure"]
+                and any(g.get("failures") for g in groups)
+                and len(groups) <= plots.MAX_BARS
+            ):
                 out.append(
                     Figure(
                         f"{stem}-failures",
@@ -559,11 +568,18 @@ class TrialKind(Kind):
         return out
 
     def timing_values(self, groups, keys, timed) -> dict[str, dict[str, list[float]]]:
-        """timing field → group name → pooled values."""
-        return {
+        """timing field → group name → pooled values (one "all groups" entry when there
+        are more groups than one chart can tell apart, ``plots.MAX_SERIES``)."""
+        values = {
             key: {
                 g.name(keys): [v for t in g.trials for v in (_numbers(t.get(key)) or [])]
                 for g in groups
             }
             for key in timed
+        }
+        if len(groups) <= plots.MAX_SERIES:
+            return values
+        return {
+            key: {f"all {len(groups)} groups": [v for vs in by.values() for v in vs]}
+            for key, by in values.items()
         }

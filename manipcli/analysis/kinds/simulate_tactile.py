@@ -68,7 +68,9 @@ class SimulateTactile(TrialKind):
         paper = self.success_by_object(groups, keys, level)
         if data["fields"].get("actions"):
             paper += self.success_vs_actions(groups, keys)
-        return out[:1] + paper + out[1:]
+        # the paper's charts after the generic success chart (left out when too crowded)
+        at = next((i + 1 for i, f in enumerate(out) if f.name == f"{self.name}-success"), 0)
+        return out[:at] + paper + out[at:]
 
     # -- Figures 7 and 8 ----------------------------------------------------------------
     def success_by_object(self, groups: list[dict], keys: list[str], level: str) -> list[Figure]:
