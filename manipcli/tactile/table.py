@@ -51,7 +51,7 @@ class ObservationTable:
     sensor_touch: np.ndarray  # (nx, ny, nθ, S) bool: sensors touching after closing
     sensor_points: np.ndarray  # (nx, ny, nθ, S, 3) float32: contact locations (nan if none)
     sensor_normals: np.ndarray  # (nx, ny, nθ, S, 3) float32: outward object normals there
-    finger_depth: np.ndarray  # (nx, ny, nθ, F) float32: depth (or travel inside) of each closing sweep
+    finger_depth: np.ndarray  # (nx, ny, nθ, F) float32: depth (or travel inside) per closing sweep
     sensors: tuple[str, ...] = ()  # sensor names in the order of axis S
     info: dict[str, Any] = field(default_factory=dict)  # parameters, timings (JSON-ready)
 
