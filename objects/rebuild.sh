@@ -112,10 +112,16 @@ for name in "${names[@]}"; do
       manip record-grasp "$name" --hand barrett --goal-region map --runs-dir "$runs" -q ;;
     # the mug's and the tea cup's wall pinches hold at yaw errors up to π (a round body, the
     # handle clear of the pinch): yaw tried to 3 rad alone and over ±π on the grid (~8 min;
-    # tried only to ±0.75 rad, the tea cup's set held at every yaw tried, docs/tactile.md)
-    mug|teacup)
+    # tried only to ±0.75 rad, the tea cup's set held at every yaw tried, docs/tactile.md);
+    # the tea cup's on a grid twice as fine in x and y (4 mm steps, ~10 min on 2 workers):
+    # the band it holds is 1-2 steps of 8 mm across, too coarse for its own judge
+    mug)
       manip record-grasp "$name" --hand barrett --goal-region map \
         --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells=9x9x13 \
+        --runs-dir "$runs" -q ;;
+    teacup)
+      manip record-grasp "$name" --hand barrett --goal-region map \
+        --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells=17x17x13 \
         --runs-dir "$runs" -q ;;
     cooler)
       manip record-grasp "$name" --hand barrett --goal-region map \
