@@ -10,14 +10,14 @@
 # at the paper's target success of 0.9; and rrg-info again at 0.99 (docs/tactile.md, "The
 # target success and the success targets": 2,000 more episodes, about 3,000 s of CPU).
 # Figure 9: the drill at high uncertainty, rrg-goal, rrg-info at depths 1, 2, 3 and
-# rrg-info-entropy, with the target success varied from 10% to 90%.
+# rrg-info-entropy, with the target success varied from 10% to 90%, and at 99%.
 # A mesh object: a pentagonal prism written here as an OBJ file (not in the repository),
 # modelled with `manip model-object`, its Barrett grasps sampled and verified and its goal
 # region measured as a set of errors with `manip record-grasp --goal-region map`, then
 # every strategy at both levels.
 # The report's success rates carry 90% Clopper-Pearson intervals (the paper's 90% bounds).
 #
-# How long: about 3.5 h of CPU (1 h 45 min on 2 workers of an idle 2-core machine) for the
+# How long: about 3.5 h of CPU (about 1 h 40 min on 2 workers of an idle 2-core machine) for the
 # default 100 trials, estimated below from measured per-trial times; a machine shared with
 # other jobs takes longer. The observation tables are computed once into wrt/ and reused by
 # later invocations while their inputs do not change.
@@ -52,9 +52,10 @@
 #   Table sets (7 WRTs): 15-25 s for C-inf objects and at low uncertainty, 60-140 s for the
 #   others at high.
 # Figures 7/8: 2,000 open-loop episodes 400 s, 2,000 rrg-goal ~2,800 s, 2,000 rrg-info
-# ~3,400 s; Figure 9: 2,300 episodes ~4,000 s (its target-0.9 rrg-goal and rrg-info
-# depth 2 are the Figures 7/8 drill runs, not run twice); the mesh object 800 episodes
-# ~1,100 s; 91 conditions ~300 s; 22 table sets ~1,300 s: about 13,000 s of CPU.
+# ~3,400 s; Figure 9: 2,700 episodes ~5,000 s (its target-0.9 rrg-goal and rrg-info
+# depth 2, and depth 2 at 0.99, are the Figures 7/8 drill runs, not run twice); the mesh
+# object 800 episodes ~1,100 s; 95 conditions ~300 s; 22 table sets ~1,300 s: about
+# 14,000 s of CPU (measured 2026-12-24 on an idle machine: about 95 min on 2 workers).
 # The lever is the number of WRTs per episode: with goal regions the belief can resolve
 # (the risk falling below δ after about 4 actions at high uncertainty, as in the paper) the
 # rrg episodes would cost a third of this.
@@ -102,15 +103,18 @@ if [[ "${FIG9:-1}" == 1 ]]; then
   # trials, which the report would count twice in one condition
   fig78_drill=0
   for object in "${objects[@]}"; do [[ "$object" == drill ]] && fig78_drill=1; done
-  for target in 0.1 0.3 0.5 0.7 0.9; do
-    again=1
-    [[ "$target" == 0.9 && "$fig78_drill" == 1 && "$n" == "$trials" ]] && again=0
-    if [[ "$again" == 1 ]]; then
+  # (and rrg-info depth 2 at 0.99). 0.99 is beyond the paper's targets: a calibrated risk
+  # at 0.9 succeeds about 90 %, so without it "actions to pass 90 %" is read off each
+  # curve's last point, where a seed decides it
+  same=0
+  [[ "$fig78_drill" == 1 && "$n" == "$trials" ]] && same=1
+  for target in 0.1 0.3 0.5 0.7 0.9 0.99; do
+    if [[ ! ( "$same" == 1 && "$target" == 0.9 ) ]]; then
       run "drill-goal-$target" --object drill --strategy rrg-goal --depth 2 --uncertainty high \
         --target-success "$target"
     fi
     for depth in 1 2 3; do
-      [[ "$depth" == 2 && "$again" == 0 ]] && continue
+      [[ "$depth" == 2 && "$same" == 1 && ( "$target" == 0.9 || "$target" == 0.99 ) ]] && continue
       run "drill-info$depth-$target" --object drill --strategy rrg-info --depth "$depth" \
         --uncertainty high --target-success "$target"
     done
