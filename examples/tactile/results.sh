@@ -98,14 +98,14 @@ done
 
 if [[ "${FIG9:-1}" == 1 ]]; then
   n="${FIG9_TRIALS:-$trials}"
-  # at the default target (0.9) rrg-goal and rrg-info depth 2 are the Figures 7/8 drill
-  # runs (the same command, seed and trials): run again they would only repeat the same
-  # trials, which the report would count twice in one condition
+  # at the default target (0.9) rrg-goal and rrg-info depth 2, and at 0.99 rrg-info depth
+  # 2, are the Figures 7/8 drill runs (the same command, seed and trials): run again they
+  # would only repeat the same trials, which the report would count twice in one
+  # condition. 0.99 is beyond the paper's targets: a calibrated risk at 0.9 succeeds
+  # about 90 %, so without it "actions to pass 90 %" is read off each curve's last point,
+  # where a seed decides it
   fig78_drill=0
   for object in "${objects[@]}"; do [[ "$object" == drill ]] && fig78_drill=1; done
-  # (and rrg-info depth 2 at 0.99). 0.99 is beyond the paper's targets: a calibrated risk
-  # at 0.9 succeeds about 90 %, so without it "actions to pass 90 %" is read off each
-  # curve's last point, where a seed decides it
   same=0
   [[ "$fig78_drill" == 1 && "$n" == "$trials" ]] && same=1
   for target in 0.1 0.3 0.5 0.7 0.9 0.99; do

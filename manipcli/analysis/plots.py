@@ -101,16 +101,23 @@ def series_count(groups: list[dict], keys: list[str]) -> int:
     return len(_series([g for g in groups if g.get("n")], keys)[1])
 
 
+def _lines(groups: list[dict], keys: list[str]) -> dict[str, list[dict]]:
+    """``success_vs_actions``'s lines: name → the groups on it (those with actions)."""
+    line_keys = [k for k in keys if k not in ALONG_LINE]
+    lines: dict[str, list[dict]] = {}
+    for g in groups:
+        if not g.get("n") or not g.get("actions", {}).get("n"):
+            continue
+        name = ", ".join(
+            f"{k}={_label(g['label'][k])}" for k in line_keys if g["label"].get(k) is not None
+        )
+        lines.setdefault(name, []).append(g)
+    return lines
+
+
 def line_count(groups: list[dict], keys: list[str]) -> int:
     """How many lines ``success_vs_actions`` would draw for these groups."""
-    line_keys = [k for k in keys if k not in ALONG_LINE]
-    return len(
-        {
-            tuple(_label(g["label"].get(k)) for k in line_keys)
-            for g in groups
-            if g.get("n") and g.get("actions", {}).get("n")
-        }
-    )
+    return len(_lines(groups, keys))
 
 
 def success_vs_actions(
@@ -124,15 +131,7 @@ def success_vs_actions(
     ``annotate``: a key whose value labels each point.
     """
     ax = fig.subplots()
-    line_keys = [k for k in keys if k not in ALONG_LINE]
-    lines: dict[str, list[dict]] = {}
-    for g in groups:
-        if not g.get("n") or not g.get("actions", {}).get("n"):
-            continue
-        name = ", ".join(
-            f"{k}={_label(g['label'][k])}" for k in line_keys if g["label"].get(k) is not None
-        )
-        lines.setdefault(name, []).append(g)
+    lines = _lines(groups, keys)
     for name, gs in lines.items():
         gs = sorted(gs, key=lambda g: g["actions"]["mean"])
         xs = [g["actions"]["mean"] for g in gs]
