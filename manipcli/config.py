@@ -203,7 +203,10 @@ class SimulateTactileConfig(Section):
         "refine_mass of it lies inside that grid around the MAP (the paper's adaptive grid).",
     )
     refine_mass: float = Field(
-        0.995, gt=0, le=1, description="Belief mass the finer grid must hold to move onto it."
+        0.95,
+        gt=0,
+        le=1,
+        description="Belief mass the finer grid must hold to move onto it (the rest is dropped).",
     )
 
 
