@@ -301,3 +301,30 @@ def test_charts_of_every_group_are_left_out_when_too_crowded_to_read(tmp_path):
     timings.draw(fig)
     for ax in fig.axes:
         assert len(ax.patches) == 1  # one pooled histogram per timing field
+
+
+def test_a_markdown_report_removes_the_figures_it_no_longer_links(tmp_path):
+    """Its own ``<stem>_files/`` folder keeps only the figures the report links: a figure
+    an earlier report drew (here: a file no report of these runs draws) is removed, while a
+    ``--plots`` folder is the user's and keeps everything."""
+    import re
+
+    tactile_run(tmp_path / "runs", "rrg-goal", [True, False, True], seed=12)
+    sections = analyse(load_runs([str(tmp_path / "runs")]))
+    report = tmp_path / "docs" / "results.md"
+    own = tmp_path / "docs" / "results_files"
+    own.mkdir(parents=True)
+    (own / "simulate-tactile-old-chart.png").write_bytes(PNG)
+    (own / "notes.txt").write_text("not a figure")
+    written = write_outputs(sections, report=report)
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report.read_text())
+    assert links and sorted((report.parent / link).name for link in links) == sorted(
+        p.name for p in own.glob("*.png")
+    )
+    assert written["removed"] == [str(own / "simulate-tactile-old-chart.png")]
+    assert (own / "notes.txt").exists()
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    (plots / "mine.png").write_bytes(PNG)
+    written = write_outputs(sections, plots_dir=plots, report=tmp_path / "other.md")
+    assert (plots / "mine.png").exists() and written["removed"] == []

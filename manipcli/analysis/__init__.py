@@ -52,13 +52,15 @@ def write_outputs(
     """Draw the figures to ``plots_dir`` and write ``report`` (.md or .html); paths written.
 
     A Markdown report without ``plots_dir`` puts its figures in ``<report stem>_files/``
-    beside it; an HTML report embeds them.
+    beside it, a folder of its own: once the report is written, the PNG files there that
+    it no longer links (figures an earlier report drew) are removed. An HTML report embeds
+    its figures; a ``plots_dir`` is never pruned.
     """
     import manipcli
     from manipcli.analysis import plots
     from manipcli.analysis import report as rep
 
-    written: dict[str, list[str]] = {"figures": [], "report": []}
+    written: dict[str, list[str]] = {"figures": [], "report": [], "removed": []}
     pngs: dict[str, list[tuple[str, str, bytes]]] = {}
     if plots_dir is None and report is None:
         return written
@@ -68,8 +70,10 @@ def write_outputs(
                 (figure.name, figure.title, plots.render(figure, dpi))
             )
     figure_dir = plots_dir
+    own_dir = False  # the report's own figure folder, pruned of figures it no longer links
     if figure_dir is None and report is not None and report.suffix.lower() != ".html":
         figure_dir = report.parent / f"{report.stem}_files"
+        own_dir = True
     if figure_dir is not None:
         for items in pngs.values():
             for name, _, png in items:
@@ -97,4 +101,10 @@ def write_outputs(
 
         atomic.write_text(report, text)
         written["report"].append(str(report))
+        if own_dir:
+            kept = {Path(p).name for p in written["figures"]}
+            for stale in sorted(figure_dir.glob("*.png")):
+                if stale.name not in kept:
+                    stale.unlink()
+                    written["removed"].append(str(stale))
     return written

@@ -122,11 +122,15 @@ def analyse(
         )
     if written["report"]:
         inv.show(f"report: {written['report'][0]}")
+    removed = written["removed"]
+    if removed:
+        inv.show(f"removed {len(removed)} figures the report no longer links")
     return {
         "runs": [str(lr.run.path) for lr in results],
         "truncated": [str(lr.run.path) for lr in results if lr.run.truncated],
         "kinds": {s.kind: s.as_json() for s in sections},
         "figures": written["figures"],
         "report": written["report"][0] if written["report"] else None,
+        "removed_figures": removed,
         "exports": exports,
     }
