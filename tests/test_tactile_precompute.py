@@ -460,6 +460,23 @@ def test_precompute_all_through_an_executor_gives_the_same_tables(models, tmp_pa
         np.testing.assert_array_equal(ta.sensor_touch, tb.sensor_touch)
 
 
+def test_a_worker_loads_an_objects_field_once_for_all_its_tables(models, tmp_path):
+    """Each job carries its own unpickled copy of the model; the worker keeps the first, so
+    the touch field is resampled once per object, not once per WRT (as in one process)."""
+    from manipcli.tactile import precompute
+
+    box = models["box"]
+    wrts = [
+        replace(straight_down(0.01 * k, 0, 0.2, 0.03), name=f"down{k}") for k in range(3)
+    ]
+    grid = GridSpec(n=(3, 3, 1), step=(0.01, 0.01, 0.2), theta_period=math.pi)
+    precompute._field_of.cache_clear()
+    precompute._LAST_MODEL.clear()
+    precompute_all(box, HAND, wrts, grid, tmp_path, None, executor=_ReversedExecutor())
+    assert precompute._field_of.cache_info().misses == 1
+    assert precompute._field_of.cache_info().hits == 2
+
+
 def test_a_sweep_through_a_thin_wall_counts_its_travel_inside_not_half_its_thickness(
     tmp_path_factory,
 ):

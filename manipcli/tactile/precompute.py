@@ -704,9 +704,27 @@ def precompute_all(
     return results
 
 
+#: the model of the last table job in this process, by (folder, input hash): a worker
+#: sent several WRTs of one object gets a fresh copy of the model with each, and reusing
+#: the first keeps its fields loaded and resampled once (``_field_of`` caches by object)
+_LAST_MODEL: dict[tuple[str, str], Any] = {}
+
+
+def _same_model(model: Any) -> Any:
+    """``model``, or the equal one (same folder and input hash) the last job used."""
+    key = (str(getattr(model, "root", "")), str(getattr(model, "input_hash", "")))
+    if not key[1]:
+        return model
+    if key not in _LAST_MODEL:
+        _LAST_MODEL.clear()
+        _LAST_MODEL[key] = model
+    return _LAST_MODEL[key]
+
+
 def _table_job(job: tuple[Any, ...]) -> tuple[str, float, Path]:
     """Compute and save one table (``precompute_all``'s unit of work, picklable)."""
     model, hand, wrt, grid, path, key, params = job
+    model = _same_model(model)
     t = time.perf_counter()
     compute_table(model, hand, wrt, grid, input_hash=key, **params).save(path)
     return wrt.name, time.perf_counter() - t, Path(path)
