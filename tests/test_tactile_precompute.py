@@ -466,9 +466,7 @@ def test_a_worker_loads_an_objects_field_once_for_all_its_tables(models, tmp_pat
     from manipcli.tactile import precompute
 
     box = models["box"]
-    wrts = [
-        replace(straight_down(0.01 * k, 0, 0.2, 0.03), name=f"down{k}") for k in range(3)
-    ]
+    wrts = [replace(straight_down(0.01 * k, 0, 0.2, 0.03), name=f"down{k}") for k in range(3)]
     grid = GridSpec(n=(3, 3, 1), step=(0.01, 0.01, 0.2), theta_period=math.pi)
     precompute._field_of.cache_clear()
     precompute._LAST_MODEL.clear()
