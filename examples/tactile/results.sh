@@ -55,7 +55,8 @@
 # ~3,400 s; Figure 9: 2,700 episodes ~5,000 s (its target-0.9 rrg-goal and rrg-info
 # depth 2, and depth 2 at 0.99, are the Figures 7/8 drill runs, not run twice); the mesh
 # object 800 episodes ~1,100 s; 95 conditions ~300 s; 22 table sets ~1,300 s: about
-# 14,000 s of CPU (measured 2026-12-24 on an idle machine: about 95 min on 2 workers).
+# 14,000 s of CPU (measured 2026-12-24 on an idle machine: about 95 min on 2 workers; 65 min
+# at d390ae4 with every table already in wrt/).
 # The lever is the number of WRTs per episode: with goal regions the belief can resolve
 # (the risk falling below δ after about 4 actions at high uncertainty, as in the paper) the
 # rrg episodes would cost a third of this.
