@@ -115,13 +115,10 @@ for name in "${names[@]}"; do
     # tried only to ±0.75 rad, the tea cup's set held at every yaw tried, docs/tactile.md);
     # the tea cup's on a grid twice as fine in x and y (4 mm steps, ~10 min on 2 workers):
     # the band it holds is 1-2 steps of 8 mm across, too coarse for its own judge
-    mug)
+    mug|teacup)
+      if [[ "$name" == teacup ]]; then cells=17x17x13; else cells=9x9x13; fi
       manip record-grasp "$name" --hand barrett --goal-region map \
-        --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells=9x9x13 \
-        --runs-dir "$runs" -q ;;
-    teacup)
-      manip record-grasp "$name" --hand barrett --goal-region map \
-        --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells=17x17x13 \
+        --set record_grasp.error_theta_max=3.0 --set record_grasp.error_set_cells="$cells" \
         --runs-dir "$runs" -q ;;
     cooler)
       manip record-grasp "$name" --hand barrett --goal-region map \
