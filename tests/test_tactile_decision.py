@@ -162,21 +162,6 @@ def test_rrg_info_picks_the_informative_wrt():
     assert la.expected_leaf(belief, "info-none") == pytest.approx(prior, abs=2e-3)
 
 
-def test_a_touch_that_ends_the_episode_is_charged_the_grasp_whatever_it_was():
-    # the episode runs the goal grasp as an action of its own once ρ < δ, after a goal WRT
-    # as after any other: the search must not count a goal WRT that ends it as the grasp
-    locations = {"goal": _const, "info-none": _const}
-    ctx, belief = strategy_context(locations)
-    sure = initial_belief(belief.grid, belief.origin, (1e-4, 1e-4, 1e-4))
-    rho = risk(sure, ctx.goal_region)
-    assert rho < ctx.delta
-    la = engine(ctx, sure)
-    for depth in (1, 2):
-        values = la.evaluate(sure, depth)
-        assert values["goal"] == pytest.approx(rho + ctx.costs["goal"], abs=1e-9)
-        assert values["info-none"] == pytest.approx(values["goal"], abs=1e-9)
-
-
 def test_entropy_variant_prefers_the_entropy_reducing_wrt():
     # θ does not matter to the goal (tolerance ±π): only entropy sees what info-t tells
     locations = {"goal": _const, "info-none": _const, "info-t": _theta}

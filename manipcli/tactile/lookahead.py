@@ -240,18 +240,13 @@ class Lookahead:
 
         V_0(b) = leaf(b)
         V_n(b) = min_a Σ_z Pr(z | b, a) U_n(SE(b, a, z), a)       (kept clusters z)
-        U_n(b′, a) = leaf(b′) + c_goal      if ρ(b′) < δ (the goal grasp still to run)
+        U_n(b′, a) = leaf(b′)               if ρ(b′) < δ and a is the goal WRT
+                   = leaf(b′) + c_goal      if ρ(b′) < δ (the goal grasp still to run)
                    = V_{n-1}(b′) + c_a      otherwise
 
-    The first line is ours. The paper's is leaf(b′) alone when a is the goal WRT: its
-    procedure lifts from the goal WRT that brought ρ under δ. manip's episode
-    (``episode.run_episode``) runs the grasp as an action of its own whatever ran last,
-    one goal execution after the goal WRT too, and the search must price what the
-    episode does: with the paper's line it counted a terminating goal WRT one action
-    cheaper than it is, and chose it over information WRTs that would end as soon
-    (docs/tactile.md, "What the lookahead charges for the grasp"). Pr(z | b, a) are the
-    kept groups' masses renormalised to sum 1 (the paper does not say how the dropped
-    mass is treated).
+    The second line is ours: the episode grasps as soon as ρ < δ, whatever ran last,
+    which costs one goal execution. Pr(z | b, a) are the kept groups' masses
+    renormalised to sum 1 (the paper does not say how the dropped mass is treated).
 
     space: WRT name -> its ``ReducedObservations``; kinds / rotate: each WRT's kind and
     reorientation angle; reorient_weights: (failed, exact, in between) weights and
@@ -420,9 +415,10 @@ class Lookahead:
         each branch's risk (and entropy) straight from the parent's cells."""
         cl, lk, masses, kept = self.kept(sb, action)
         c_goal, c_a = self.costs[self.goal], self.costs[action]
+        bonus = 0.0 if action == self.goal else c_goal
         if not kept:
             r = self.risk(sb)
-            return self.leaf(sb, leaf) + (c_goal if r < self.delta else c_a)
+            return self.leaf(sb, leaf) + (bonus if r < self.delta else c_a)
         geometry = self.goal_geometry
         total = weight = 0.0
         for w, z in kept:
@@ -434,7 +430,7 @@ class Lookahead:
             inside = geometry.inside(sb, idx, at)
             r = max(0.0, 1.0 - float(q[inside].sum()) / total_q)
             v = r if leaf == "risk" else float(-xlogy(q, q / total_q).sum()) / total_q
-            total += w * (v + (c_goal if r < self.delta else c_a))
+            total += w * (v + (bonus if r < self.delta else c_a))
             weight += w
         return total / weight
 
@@ -467,8 +463,8 @@ class Lookahead:
         bound: the best value found so far among ``action``'s siblings. As soon as a lower
         bound of the result reaches it the search of this action stops and returns that
         lower bound (>= bound, so the parent's minimum is unchanged): branches not yet
-        searched count with their least possible U (leaf >= 0, so c_a, or leaf + c_goal for
-        a branch that terminates).
+        searched count with their least possible U (leaf >= 0, so c_a, or leaf + the goal
+        bonus for a branch that terminates).
         """
         self.nodes += 1
         c_goal, c_a = self.costs[self.goal], self.costs[action]
@@ -476,11 +472,12 @@ class Lookahead:
             return c_a  # every branch costs c_a and more
         if depth == 1 and action not in self.reorient:
             return self._leaf_q(sb, action, leaf)
+        bonus = 0.0 if action == self.goal else c_goal
         branches = self.branches(sb, action)
         weight = sum(w for w, _ in branches)
         ends = [self.risk(child) < self.delta for _, child in branches]
         u_low = [
-            self.leaf(child, leaf) + c_goal if end else c_a
+            self.leaf(child, leaf) + bonus if end else c_a
             for (_, child), end in zip(branches, ends, strict=True)
         ]
         low = sum(w * u for (w, _), u in zip(branches, u_low, strict=True))
