@@ -245,8 +245,14 @@ class Lookahead:
                    = V_{n-1}(b′) + c_a      otherwise
 
     The second line is ours: the episode grasps as soon as ρ < δ, whatever ran last,
-    which costs one goal execution. Pr(z | b, a) are the kept groups' masses
-    renormalised to sum 1 (the paper does not say how the dropped mass is treated).
+    which costs one goal execution. The first is the paper's, whose robot lifts from the
+    goal WRT that brought ρ under δ; manip's episode grasps after it too, so the line
+    prices that WRT one action cheap. Charged as the episode runs it, the drill passed
+    90 % sooner but the box, the can and the cup lost 3–8 points at their targets: the
+    search's observation model overrates information WRTs, which the bonus offsets
+    (docs/tactile.md, "Charging the grasp to every touch that ends the episode").
+    Pr(z | b, a) are the kept groups' masses renormalised to sum 1 (the paper does not
+    say how the dropped mass is treated).
 
     space: WRT name -> its ``ReducedObservations``; kinds / rotate: each WRT's kind and
     reorientation angle; reorient_weights: (failed, exact, in between) weights and
