@@ -208,6 +208,11 @@ class SimulateTactileConfig(Section):
         le=1,
         description="Belief mass the finer grid must hold to move onto it (the rest is dropped).",
     )
+    lift_from_goal: bool = Field(
+        False,
+        description="Lift from a goal WRT whose own observation leaves its grasp's risk under "
+        "δ (the paper's step 4); false: grasp anew at the MAP once the risk is under δ.",
+    )
 
 
 class TactileConfig(Section):

@@ -118,6 +118,28 @@ def test_the_run_records_actions_observations_and_belief_snapshots(jar, runs):
         jsonschema.validate(message.data, schema)
 
 
+def test_lifting_from_the_goal_wrt_makes_it_the_grasp(manip, jar, runs):
+    out = _sim(manip, jar, "rrg-goal", 8, "--set", "tactile.simulate.lift_from_goal=true")
+    assert out["lift_from_goal"] is True and runs["rrg-goal"]["lift_from_goal"] is False
+    run = read_run(jar / out["run"])
+    anew = read_run(jar / runs["rrg-goal"]["run"])
+    assert [t["true_pose"] for t in run.trials] == [t["true_pose"] for t in anew.trials]
+    lifted = [t for t in run.trials if t["stop"] == "lifted from the goal WRT"]
+    assert lifted, [t["stop"] for t in run.trials]
+    for t in run.trials:
+        if t in lifted:  # the last goal WRT was the grasp: at its pose, no other run
+            assert t["actions"] == len(t["steps"]) and t["steps"][-1]["action"] == "goal"
+            assert t["grasp_pose"] == t["steps"][-1]["map_pose"]
+            assert t["final_risk"] < 0.1  # δ at the default target 0.9
+        else:
+            assert t["actions"] == len(t["steps"]) + 1
+        assert t["success"] == (t["failure"] is None)
+    # open-loop still grasps once, at the initial MAP, whatever it feels
+    blind = _sim(manip, jar, "open-loop", 2, "--set", "tactile.simulate.lift_from_goal=true")
+    blind_run = read_run(jar / blind["run"])
+    assert [(t["actions"], len(t["steps"])) for t in blind_run.trials] == [(1, 0), (1, 0)]
+
+
 def test_results_do_not_depend_on_the_number_of_workers(manip, jar):
     one = _sim(manip, jar, "rrg-goal", 2, "--workers", "1", "--max-actions", "2")
     two = _sim(manip, jar, "rrg-goal", 2, "--workers", "2", "--max-actions", "2")

@@ -13,7 +13,7 @@ import pytest
 from manipcli.grasps.database import GoalRegion
 from manipcli.tactile.belief import initial_belief, regrid, risk
 from manipcli.tactile.decision import GRASP, Decision, DecisionContext, Strategy
-from manipcli.tactile.episode import STOP_MAX_ACTIONS, run_episode
+from manipcli.tactile.episode import STOP_LIFTED, STOP_MAX_ACTIONS, run_episode
 from manipcli.tactile.grid import GridSpec
 from manipcli.transforms import T_planar
 
@@ -175,3 +175,58 @@ def test_a_refined_belief_and_its_context_take_over_from_the_step_it_is_offered(
     np.testing.assert_allclose(poses[2], T_planar(*offered[0].map_pose()))
     # the step's risk is the refined belief's
     assert episode.steps[1].risk_after == pytest.approx(risk(offered[0], REGION))
+
+
+def test_the_risk_of_a_grasp_made_elsewhere_than_the_map():
+    sure = initial_belief(GRID, (0.3, -0.1, 0.2), (1e-4, 1e-4, 1e-4))
+    at_map = risk(sure, REGION)
+    assert risk(sure, REGION, at=sure.map_pose()) == pytest.approx(at_map, abs=1e-12)
+    assert at_map < 0.1
+    # 2 cm off along x: outside the region's ±1 cm, whatever the belief says
+    off = sure.map_pose() + (0.02, 0.0, 0.0)
+    assert risk(sure, REGION, at=off) > 0.9
+    # turned by 0.1 rad: inside its ±0.15 rad; by 0.3: outside
+    assert risk(sure, REGION, at=sure.map_pose() + (0, 0, 0.1)) < 0.1
+    assert risk(sure, REGION, at=sure.map_pose() + (0, 0, 0.3)) > 0.9
+
+
+def test_a_goal_wrt_that_leaves_its_grasp_safe_is_lifted_as_the_grasp():
+    sure = initial_belief(GRID, (0.3, -0.1, 0.2), (1e-4, 1e-4, 1e-4))
+    runs, grasps, lifts = [], [], []
+
+    def execute(wrt, T):
+        runs.append(wrt.name)
+        return _no_contact(wrt, T)
+
+    def episode_with(strategy, lift):
+        runs.clear(), grasps.clear(), lifts.clear()
+        return run_episode(
+            strategy,
+            sure,
+            _ctx(max_actions=3),
+            execute,
+            lambda w, T: grasps.append(T) or "grasped anew",
+            lift=lift,
+        )[0]
+
+    episode = episode_with(Always("goal"), lambda: lifts.append(1) or "lifted")
+    assert runs == ["goal"] and lifts == [1] and grasps == []
+    assert episode.stop == STOP_LIFTED and episode.grasp_result == "lifted"
+    assert episode.actions == 1  # that goal WRT was the grasp
+    np.testing.assert_allclose(episode.grasp_pose, episode.steps[0].map_pose)
+    # GRASP once the risk is under δ is that goal WRT (the paper's step 4)
+    episode = episode_with(Always(GRASP), lambda: lifts.append(1) or "lifted")
+    assert runs == ["goal"] and lifts == [1] and grasps == [] and episode.actions == 1
+    # a strategy that never acts on what it senses grasps as it is
+    blind = Always(GRASP)
+    blind.closed_loop = False
+    episode = episode_with(blind, lambda: lifts.append(1) or "lifted")
+    assert runs == [] and lifts == [] and len(grasps) == 1 and episode.actions == 1
+    assert episode.grasp_result == "grasped anew" and not episode.lifted
+    # without lift the same episode touches until the limit, then grasps anew
+    episode = episode_with(Always("goal"), None)
+    assert runs == ["goal"] * 3 and len(grasps) == 1 and episode.actions == 4
+    # an information WRT is never lifted from
+    episode = episode_with(Always("info-0"), lambda: lifts.append(1) or "lifted")
+    assert runs == ["info-0"] * 3 and lifts == [] and len(grasps) == 1
+    assert episode.stop == STOP_MAX_ACTIONS and episode.actions == 4

@@ -188,6 +188,7 @@ def simulate_tactile(
         speed=sim.speed,
         snapshots=sim.snapshots,
         refine=refine_payload,
+        lift_from_goal=sim.lift_from_goal,
     )
     base_ns = time.time_ns()
 
@@ -243,6 +244,7 @@ def simulate_tactile(
         "grid": list(spec.n),
         "refine": None if fine is None else {"step": list(fine.step), "mass": sim.refine_mass},
         "target_success": sim.target_success,
+        "lift_from_goal": sim.lift_from_goal,
         "tables_computed": computed,
         **summary,
     }

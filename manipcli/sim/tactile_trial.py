@@ -99,13 +99,15 @@ def trial_payload(
     speed: float = 0.1,
     snapshots: bool = True,
     refine: dict[str, Any] | None = None,
+    lift_from_goal: bool = False,
 ) -> dict[str, Any]:
     """The picklable, JSON-ready payload of one ``tactile_trial``.
 
     ``refine``: None, or the finer grid the belief moves onto once ``mass`` of it lies
     inside that grid around the MAP: ``{"grid": GridSpec, "tables": {name: path},
     "sigma": (σx, σy, σθ) of the grid's own initial belief (for its reduced observation
-    space), "mass": float}``.
+    space), "mass": float}``. ``lift_from_goal``: lift from a goal WRT whose observation
+    leaves its grasp's risk under δ (``run_episode``'s ``lift``).
     """
     return {
         "object": object_name,
@@ -127,6 +129,7 @@ def trial_payload(
         "guard": guard,
         "speed": float(speed),
         "snapshots": bool(snapshots),
+        "lift_from_goal": bool(lift_from_goal),
         "refine": None
         if refine is None
         else {
@@ -283,15 +286,23 @@ def run_goal_grasp(
     ``tilt``, ``held`` (``manipcli.sim.verify.held``) and ``rise``. Ground truth is read
     here for judging only, after the observation is taken.
     """
-    from manipcli.sim.verify import held
-
     arrived: dict[str, np.ndarray] = {}
 
     def look() -> None:  # judging only: where the object is as the fingers close
         arrived["T"] = world.body_pose(body)
 
     obs = execute(wrt, T_world_est, before_close=look)
-    T_true = arrived["T"]
+    return lift_goal_grasp(world, hand, state, wrt, obs, arrived["T"], body)
+
+
+def lift_goal_grasp(
+    world: Any, hand: Any, state: Any, wrt: Any, obs: Any, T_true: np.ndarray, body: int
+) -> dict[str, Any]:
+    """The rest of ``run_goal_grasp`` once the goal WRT ran (its observation ``obs``, the
+    object's true pose ``T_true`` as the fingers started closing, for judging only):
+    squeeze, lift, hold, and what the judge needs."""
+    from manipcli.sim.verify import held
+
     e = planar_of(wrt.waypoints[-1] @ inv(obs.T_world_hand) @ T_true)
     lift = wrt.lift or 0.1
     z0 = world.body_pose(body)[2, 3]
@@ -444,8 +455,6 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
     true_pose = compose(belief0.origin, offset)
     T_world_true = T_planar(*true_pose)
     scenes: list[dict] = []
-    judged: dict[str, Any] = {}
-
     with World(s["sim"]) as world:
         world.add_plane()
         body = world.load_object(model, T_world_true)  # the truth: only to place it
@@ -453,12 +462,32 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
         goal = ctx.wrts[ctx.goal]
         state = hand.spawn(world, goal.T_world_home)
 
-        execute = _executor(world, hand, state, body, rng, p)
+        run = _executor(world, hand, state, body, rng, p)
+        last_goal: dict[str, Any] = {}
 
-        def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
-            out = run_goal_grasp(world, hand, state, wrt, T_est, body, execute)
+        def execute(wrt: Any, T_est: np.ndarray) -> Any:
+            if wrt.kind != "goal" or not p["lift_from_goal"]:
+                return run(wrt, T_est)
+
+            def look() -> None:  # judging only, should this grasp be lifted
+                last_goal["T_true"] = world.body_pose(body)
+
+            last_goal["obs"] = obs = run(wrt, T_est, before_close=look)
+            last_goal["wrt"] = wrt
+            return obs
+
+        def in_region(out: dict[str, Any]) -> dict[str, Any]:
             out["inside"] = bool(ctx.goal_region.contains(*out["error"]))
             return out
+
+        def grasp(wrt: Any, T_est: np.ndarray) -> dict[str, Any]:
+            return in_region(run_goal_grasp(world, hand, state, wrt, T_est, body, run))
+
+        def lift() -> dict[str, Any]:  # from the goal WRT that just ran
+            g = last_goal
+            return in_region(
+                lift_goal_grasp(world, hand, state, g["wrt"], g["obs"], g["T_true"], body)
+            )
 
         def reachable(wrt: Any, T_est: np.ndarray) -> bool:
             check = getattr(hand, "reachable", None)
@@ -493,6 +522,7 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
             reachable=reachable,
             on_belief=snapshot,
             refine=refine,
+            lift=lift if p["lift_from_goal"] else None,
         )
         judged = episode.grasp_result
         sim_seconds = world.time

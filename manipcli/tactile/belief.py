@@ -271,7 +271,7 @@ def _condition(
     return prior.with_p(np.exp(logp - top))
 
 
-def risk(belief: Belief, goal_region: Any) -> float:
+def risk(belief: Belief, goal_region: Any, at: np.ndarray | None = None) -> float:
     """ρ(b): the probability that the goal WRT executed at the MAP pose misses the goal.
 
         ρ(b) = Σ_s b(s) · [e(s) ∉ G],   e(s) = ŵ(b)⁻¹ ∘ s
@@ -280,15 +280,21 @@ def risk(belief: Belief, goal_region: Any) -> float:
     estimated object's frame, if s is true and the WRT is run for the MAP), G the goal
     region's box of half-widths (x, y, θ) with θ wrapped by its ``theta_period`` (0: θ is
     free). goal_region: a ``GoalRegion`` (``x``, ``y``, ``theta``, ``theta_period``).
+    at: (3,) the world pose ŵ the goal WRT is (or was) run for, if not the MAP: the risk
+    of a grasp already made, under what its own observation taught.
     """
     g = belief.grid
-    i, j, k = belief.map_index()
     ax = [g.axis(a) for a in range(3)]
-    dt = ax[2] - ax[2][k]  # (nθ,) the θ difference, independent of position
-    c, s = math.cos(ax[2][k]), math.sin(ax[2][k])
-    # x-y part of map⁻¹ ∘ cell: R(-θm)(xy - xy_m), rotated per θ of the MAP only
-    dx = ax[0][:, None] - ax[0][i]
-    dy = ax[1][None, :] - ax[1][j]
+    if at is None:
+        i, j, k = belief.map_index()
+        w = np.array([ax[0][i], ax[1][j], ax[2][k]])
+    else:  # the pose as an offset on this grid
+        w = relative(belief.origin, np.asarray(at, dtype=float))
+    dt = ax[2] - w[2]  # (nθ,) the θ difference, independent of position
+    c, s = math.cos(w[2]), math.sin(w[2])
+    # x-y part of ŵ⁻¹ ∘ cell: R(-θ)(xy - xy_ŵ), rotated per θ of ŵ only
+    dx = ax[0][:, None] - w[0]
+    dy = ax[1][None, :] - w[1]
     ex = c * dx + s * dy  # (nx, ny)
     ey = -s * dx + c * dy
     tolerated = getattr(goal_region, "tolerated", None)

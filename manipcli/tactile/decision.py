@@ -100,6 +100,10 @@ class Strategy(ABC):
 
     name: ClassVar[str] = ""
     Config: ClassVar[type[BaseModel]] = _NoConfig
+    #: False for a strategy that never acts on what it senses (open-loop): its ``GRASP``
+    #: is a goal grasp run and lifted as it is, also when the episode lifts from goal
+    #: WRTs (``episode.run_episode``'s ``lift``)
+    closed_loop: ClassVar[bool] = True
 
     def __init__(self, config: BaseModel | None = None) -> None:
         self.config = config if config is not None else self.Config()

@@ -9,6 +9,15 @@ The loop of the tactile paper's section 3.4, independent of the simulator:
 3. ``GRASP`` runs the goal WRT at the MAP pose with its lift (``grasp``), which ends the
    episode; the caller judges the outcome.
 
+With ``lift``, the tactile paper's step 4 ("terminate when ρ(b) < δ after having grasped
+the object using π*, and pick it up"): a goal WRT whose own observation leaves the risk
+of the grasp it made under δ is lifted as it is (``lift``), the episode's last action; one
+that does not (the belief moved) leaves the episode going. ``GRASP`` chosen once ρ < δ
+(after another WRT, or after a goal WRT that moved the MAP) runs the goal WRT so, a touch
+like any other until it leaves itself safe. A ``GRASP`` chosen while ρ ≥ δ, by a
+strategy that is not ``closed_loop`` (open-loop) or after ``max_actions`` is a goal grasp
+run anew at the MAP and lifted whatever it feels.
+
 Two rules sit outside the strategies, because they are facts of the robot, not choices:
 a goal grasp out of the hand's reach at the MAP pose is never executed (the
 reorientation WRT runs instead, when there is one: the paper's reason for having it),
@@ -36,6 +45,7 @@ from manipcli.transforms import T_planar
 #: why an episode stopped touching (besides the strategy choosing GRASP)
 STOP_MAX_ACTIONS = "max actions"
 STOP_BELIEF_LOST = "belief lost"
+STOP_LIFTED = "lifted from the goal WRT"
 
 
 @dataclass
@@ -91,11 +101,13 @@ class Episode:
     grasp_result: Any = None
     infeasible_goal_skips: int = 0
     refined_after: int | None = None  # the step after which the belief moved to a finer grid
+    lifted: bool = False  # the last goal WRT was the grasp (``run_episode``'s ``lift``)
 
     @property
     def actions(self) -> int:
         """Number of WRTs executed, the final grasp included."""
-        return len(self.steps) + (1 if self.grasp_pose is not None else 0)
+        extra = 1 if self.grasp_pose is not None and not self.lifted else 0
+        return len(self.steps) + extra
 
 
 def grid_observation_params(grid: Any, radius: float, base: Any) -> Any:
@@ -137,6 +149,7 @@ def run_episode(
     reachable: Callable[[WRT, np.ndarray], bool] | None = None,
     on_belief: Callable[[int, Belief], None] | None = None,
     refine: Callable[[Belief], tuple[Belief, DecisionContext] | None] | None = None,
+    lift: Callable[[], Any] | None = None,
 ) -> tuple[Episode, Belief]:
     """Run one episode from ``belief``; (what happened, the final belief).
 
@@ -149,7 +162,12 @@ def run_episode(
     returns a finer belief and the context of its grid (tables on its steps) or None:
     the episode then goes on with both (the paper's suggested adaptive grid, section 5.1;
     ``manipcli.sim.tactile_trial`` moves a concentrated belief onto the low-uncertainty
-    grid).
+    grid). ``lift()``: after a goal WRT, when the risk of the grasp it made (``risk`` at
+    the pose it ran for, under the belief its observation updated) is below δ, lift the
+    object from that grasp and return what ``grasp`` would (the episode ends, that WRT
+    its grasp; the tactile paper's step 4), and ``GRASP`` runs the goal WRT so while
+    ρ < δ (the module docstring). None: the episode grasps anew at the MAP once the
+    strategy says ``GRASP``, whatever ran last.
     """
     episode = Episode()
     history: list[str] = []
@@ -172,8 +190,11 @@ def run_episode(
         if action in (GRASP, ctx.goal) and unreachable and reorient is not None:
             action, forced = reorient.name, True
             episode.infeasible_goal_skips += 1
-        if action == GRASP:
-            episode.stop = "risk below δ" if risk(belief, ctx.goal_region) < ctx.delta else "chosen"
+        safe = risk(belief, ctx.goal_region) < ctx.delta
+        if action == GRASP and lift is not None and safe and strategy.closed_loop:
+            action = ctx.goal  # the grasp is a goal WRT, lifted if it leaves itself safe
+        elif action == GRASP:
+            episode.stop = "risk below δ" if safe else "chosen"
             break
         wrt = ctx.wrts[action]
         observation = execute(wrt, T_est)
@@ -226,6 +247,13 @@ def run_episode(
         episode.steps.append(step)
         if on_belief is not None:
             on_belief(step.index, belief)
+        if lift is not None and wrt.kind == "goal":
+            made = risk(belief, ctx.goal_region, at=pose)
+            if made < ctx.delta:
+                episode.stop, episode.lifted = STOP_LIFTED, True
+                episode.final_risk, episode.grasp_pose = made, pose
+                episode.grasp_result = lift()
+                return episode, belief
     episode.final_risk = risk(belief, ctx.goal_region)
     episode.grasp_pose = belief.map_pose()
     episode.grasp_result = grasp(goal, T_planar(*episode.grasp_pose))

@@ -13,6 +13,7 @@ class OpenLoop(Strategy):
     """Grasp at once: no sensing, the goal WRT with lift at the MAP pose of the belief."""
 
     name = "open-loop"
+    closed_loop = False
 
     class Config(BaseModel):
         model_config = ConfigDict(extra="forbid")
