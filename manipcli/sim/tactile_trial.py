@@ -286,13 +286,22 @@ def run_goal_grasp(
     ``tilt``, ``held`` (``manipcli.sim.verify.held``) and ``rise``. Ground truth is read
     here for judging only, after the observation is taken.
     """
+    obs, T_true = run_watched(world, body, execute, wrt, T_world_est)
+    return lift_goal_grasp(world, hand, state, wrt, obs, T_true, body)
+
+
+def run_watched(
+    world: Any, body: int, execute: Any, wrt: Any, T_world_est: np.ndarray
+) -> tuple[Any, np.ndarray]:
+    """``execute`` a closing WRT; (its observation, the object's true pose as the fingers
+    started closing: read for judging only, nothing of it enters the observation)."""
     arrived: dict[str, np.ndarray] = {}
 
-    def look() -> None:  # judging only: where the object is as the fingers close
+    def look() -> None:
         arrived["T"] = world.body_pose(body)
 
     obs = execute(wrt, T_world_est, before_close=look)
-    return lift_goal_grasp(world, hand, state, wrt, obs, arrived["T"], body)
+    return obs, arrived["T"]
 
 
 def lift_goal_grasp(
@@ -468,12 +477,8 @@ def tactile_trial(trial: Trial) -> dict[str, Any]:
         def execute(wrt: Any, T_est: np.ndarray) -> Any:
             if wrt.kind != "goal" or not p["lift_from_goal"]:
                 return run(wrt, T_est)
-
-            def look() -> None:  # judging only, should this grasp be lifted
-                last_goal["T_true"] = world.body_pose(body)
-
-            last_goal["obs"] = obs = run(wrt, T_est, before_close=look)
-            last_goal["wrt"] = wrt
+            obs, T_true = run_watched(world, body, run, wrt, T_est)  # should it be lifted
+            last_goal.update(wrt=wrt, obs=obs, T_true=T_true)
             return obs
 
         def in_region(out: dict[str, Any]) -> dict[str, Any]:

@@ -190,12 +190,12 @@ def run_episode(
         if action in (GRASP, ctx.goal) and unreachable and reorient is not None:
             action, forced = reorient.name, True
             episode.infeasible_goal_skips += 1
-        safe = risk(belief, ctx.goal_region) < ctx.delta
-        if action == GRASP and lift is not None and safe and strategy.closed_loop:
+        if action == GRASP:
+            safe = risk(belief, ctx.goal_region) < ctx.delta
+            if not (lift is not None and safe and strategy.closed_loop):
+                episode.stop = "risk below δ" if safe else "chosen"
+                break
             action = ctx.goal  # the grasp is a goal WRT, lifted if it leaves itself safe
-        elif action == GRASP:
-            episode.stop = "risk below δ" if safe else "chosen"
-            break
         wrt = ctx.wrts[action]
         observation = execute(wrt, T_est)
         t = time.perf_counter()
