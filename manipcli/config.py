@@ -209,7 +209,7 @@ class SimulateTactileConfig(Section):
         description="Belief mass the finer grid must hold to move onto it (the rest is dropped).",
     )
     lift_from_goal: bool = Field(
-        False,
+        True,
         description="Lift from a goal WRT whose own observation leaves its grasp's risk under "
         "δ (the paper's step 4); false: grasp anew at the MAP once the risk is under δ.",
     )

@@ -104,7 +104,9 @@ def test_the_run_records_actions_observations_and_belief_snapshots(jar, runs):
     assert any(t["refined_after"] is not None for t in run.trials)
     for t in run.trials:
         assert t["refined_after"] is None or 1 <= t["refined_after"] <= len(t["steps"])
-        assert t["actions"] == len(t["steps"]) + 1
+        # a trial lifted from its last goal WRT runs no separate grasp
+        lifted = t["stop"] == "lifted from the goal WRT"
+        assert t["actions"] == len(t["steps"]) + (not lifted)
         assert len(t["selection_ms"]) >= len(t["steps"])
         for step in t["steps"]:
             assert step["action"] == "goal" and 0.0 <= step["risk_after"] <= 1.0
@@ -119,10 +121,12 @@ def test_the_run_records_actions_observations_and_belief_snapshots(jar, runs):
 
 
 def test_lifting_from_the_goal_wrt_makes_it_the_grasp(manip, jar, runs):
-    out = _sim(manip, jar, "rrg-goal", 8, "--set", "tactile.simulate.lift_from_goal=true")
-    assert out["lift_from_goal"] is True and runs["rrg-goal"]["lift_from_goal"] is False
-    run = read_run(jar / out["run"])
-    anew = read_run(jar / runs["rrg-goal"]["run"])
+    # the default lifts from the goal WRT (the paper's step 4); false grasps anew at the MAP
+    assert runs["rrg-goal"]["lift_from_goal"] is True
+    out = _sim(manip, jar, "rrg-goal", 8, "--set", "tactile.simulate.lift_from_goal=false")
+    assert out["lift_from_goal"] is False
+    run = read_run(jar / runs["rrg-goal"]["run"])
+    anew = read_run(jar / out["run"])
     assert [t["true_pose"] for t in run.trials] == [t["true_pose"] for t in anew.trials]
     lifted = [t for t in run.trials if t["stop"] == "lifted from the goal WRT"]
     assert lifted, [t["stop"] for t in run.trials]
@@ -134,10 +138,12 @@ def test_lifting_from_the_goal_wrt_makes_it_the_grasp(manip, jar, runs):
         else:
             assert t["actions"] == len(t["steps"]) + 1
         assert t["success"] == (t["failure"] is None)
+    for t in anew.trials:  # grasping anew: always one grasp after the touches
+        assert t["stop"] != "lifted from the goal WRT"
+        assert t["actions"] == len(t["steps"]) + 1
     # open-loop still grasps once, at the initial MAP, whatever it feels
-    blind = _sim(manip, jar, "open-loop", 2, "--set", "tactile.simulate.lift_from_goal=true")
-    blind_run = read_run(jar / blind["run"])
-    assert [(t["actions"], len(t["steps"])) for t in blind_run.trials] == [(1, 0), (1, 0)]
+    blind = read_run(jar / runs["open-loop"]["run"])
+    assert [(t["actions"], len(t["steps"])) for t in blind.trials] == [(1, 0)] * len(blind.trials)
 
 
 def test_results_do_not_depend_on_the_number_of_workers(manip, jar):

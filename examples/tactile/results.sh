@@ -17,13 +17,14 @@
 # every strategy at both levels.
 # The report's success rates carry 90% Clopper-Pearson intervals (the paper's 90% bounds).
 #
-# How long: about 3.5 h of CPU (about 1 h 40 min on 2 workers of an idle 2-core machine) for the
-# default 100 trials, estimated below from measured per-trial times; a machine shared with
+# How long: about 2 h 15 min on 2 workers of an idle 2-core machine for the default 100
+# trials (Figure 9 at 300), estimated below from measured per-trial times; a machine shared with
 # other jobs takes longer. The observation tables are computed once into wrt/ and reused by
 # later invocations while their inputs do not change.
 #
 # Subsets (e.g. a smoke run): OBJECTS="box drill" (default: all ten; "" none), FIG9=0 skips
-# Figure 9 (FIG9_TRIALS=N runs it with N trials), MESH=0 the mesh object.
+# Figure 9 (FIG9_TRIALS=N runs it with N trials; default three times TRIALS), MESH=0 the
+# mesh object.
 # Runs go to runs/tactile-results/<condition>/ in the repository (kept between invocations:
 # with RESUME=1 conditions whose run finished are skipped, one cut short is redone). Do not
 # edit this file while it runs (bash reads it as it goes).
@@ -52,11 +53,13 @@
 #   Table sets (7 WRTs): 15-25 s for C-inf objects and at low uncertainty, 60-140 s for the
 #   others at high.
 # Figures 7/8: 2,000 open-loop episodes 400 s, 2,000 rrg-goal ~2,800 s, 2,000 rrg-info
-# ~3,400 s; Figure 9: 2,700 episodes ~5,000 s (its target-0.9 rrg-goal and rrg-info
-# depth 2, and depth 2 at 0.99, are the Figures 7/8 drill runs, not run twice); the mesh
-# object 800 episodes ~1,100 s; 95 conditions ~300 s; 22 table sets ~1,300 s: about
-# 14,000 s of CPU (measured 2026-12-24 on an idle machine: about 95 min on 2 workers; 65 min
-# at d390ae4 with every table already in wrt/).
+# ~3,400 s; Figure 9 at 300 trials: 9,000 episodes, 1.5-6 min per condition on 2 workers
+# (when its trials equal TRIALS, its target-0.9 rrg-goal and rrg-info depth 2, and depth 2
+# at 0.99, are the Figures 7/8 drill runs, not run twice); the mesh object 800 episodes
+# ~1,100 s; 110 conditions ~350 s; 22 table sets ~1,300 s (Figure 9 at 100 trials: about
+# 95 min on 2 workers, measured 2026-12-24; 65 min with every table already in wrt/).
+# Lifting from the goal WRT (the default) saves about one action in the episodes that end
+# under δ.
 # The lever is the number of WRTs per episode: with goal regions the belief can resolve
 # (the risk falling below δ after about 4 actions at high uncertainty, as in the paper) the
 # rrg episodes would cost a third of this.
@@ -98,7 +101,10 @@ for object in "${objects[@]}"; do
 done
 
 if [[ "${FIG9:-1}" == 1 ]]; then
-  n="${FIG9_TRIALS:-$trials}"
+  # three times the trials (300 by default): at 100 the drill's depth 2 and depth 1 cross
+  # 90 % within a few trials of each other, and which passes first is the seed's choice
+  # (docs/tactile.md, "Figure 9 at 300 trials")
+  n="${FIG9_TRIALS:-$((3 * trials))}"
   # at the default target (0.9) rrg-goal and rrg-info depth 2, and at 0.99 rrg-info depth
   # 2, are the Figures 7/8 drill runs (the same command, seed and trials): run again they
   # would only repeat the same trials, which the report would count twice in one

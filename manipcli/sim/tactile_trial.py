@@ -99,7 +99,7 @@ def trial_payload(
     speed: float = 0.1,
     snapshots: bool = True,
     refine: dict[str, Any] | None = None,
-    lift_from_goal: bool = False,
+    lift_from_goal: bool = True,
 ) -> dict[str, Any]:
     """The picklable, JSON-ready payload of one ``tactile_trial``.
 
