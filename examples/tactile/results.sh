@@ -54,8 +54,8 @@
 #   others at high.
 # Figures 7/8: 2,000 open-loop episodes 400 s, 2,000 rrg-goal ~2,800 s, 2,000 rrg-info
 # ~3,400 s; Figure 9 at 300 trials: 9,000 episodes, 1.5-6 min per condition on 2 workers
-# (when its trials equal TRIALS, its target-0.9 rrg-goal and rrg-info depth 2, and depth 2
-# at 0.99, are the Figures 7/8 drill runs, not run twice); the mesh object 800 episodes
+# (its target-0.9 rrg-goal and rrg-info depth 2, and depth 2 at 0.99, are also the
+# Figures 7/8 drill cells at high uncertainty, not run twice); the mesh object 800 episodes
 # ~1,100 s; 110 conditions ~350 s; 22 table sets ~1,300 s (Figure 9 at 100 trials: about
 # 95 min on 2 workers, measured 2026-12-24; 65 min with every table already in wrt/).
 # Lifting from the goal WRT (the default) saves about one action in the episodes that end
@@ -86,42 +86,40 @@ run() {  # run NAME ARGS...: one condition into $out/NAME, skipped if RESUME=1 a
 }
 
 read -r -a objects <<< "${OBJECTS-box can cup teacup drill pitcher cooler bottle bowl mug}"
+fig9="${FIG9:-1}"
+# the drill at high uncertainty with rrg-goal and rrg-info depth 2 at 0.9, and rrg-info
+# depth 2 at 0.99, belong to Figures 7/8 and to Figure 9: each is run once, as Figure 9's
+# when it runs (with its trials), else as Figures 7/8's. Run twice on the same seed they
+# would draw the same true poses, and the report, which pools a condition's runs, would
+# count those trials twice.
+shared() { [[ "$fig9" == 1 && "$1" == drill && "$2" == high ]]; }
 for object in "${objects[@]}"; do
   for level in low high; do
     for strategy in open-loop rrg-goal rrg-info; do
+      [[ "$strategy" != open-loop ]] && shared "$object" "$level" && continue
       run "$object-$level-$strategy" --object "$object" --strategy "$strategy" --depth 2 \
         --uncertainty "$level"
     done
     # manip's risk is calibrated (success ≈ 1 − ρ at the end), so the paper's 0.9 target
     # succeeds about 90 %; the issue's 97 % / 95 % targets are measured at 0.99 (at 0.97
     # a calibrated risk succeeds 97 % on average, below it half the time)
+    shared "$object" "$level" && continue
     run "$object-$level-rrg-info-0.99" --object "$object" --strategy rrg-info --depth 2 \
       --uncertainty "$level" --target-success 0.99
   done
 done
 
-if [[ "${FIG9:-1}" == 1 ]]; then
+if [[ "$fig9" == 1 ]]; then
   # three times the trials (300 by default): at 100 the drill's depth 2 and depth 1 cross
   # 90 % within a few trials of each other, and which passes first is the seed's choice
-  # (docs/tactile.md, "Figure 9 at 300 trials")
+  # (docs/tactile.md, "Figure 9 at 300 trials"). 0.99 is beyond the paper's targets: a
+  # calibrated risk at 0.9 succeeds about 90 %, so without it "actions to pass 90 %" is
+  # read off each curve's last point, where a seed decides it
   n="${FIG9_TRIALS:-$((3 * trials))}"
-  # at the default target (0.9) rrg-goal and rrg-info depth 2, and at 0.99 rrg-info depth
-  # 2, are the Figures 7/8 drill runs (the same command, seed and trials): run again they
-  # would only repeat the same trials, which the report would count twice in one
-  # condition. 0.99 is beyond the paper's targets: a calibrated risk at 0.9 succeeds
-  # about 90 %, so without it "actions to pass 90 %" is read off each curve's last point,
-  # where a seed decides it
-  fig78_drill=0
-  for object in "${objects[@]}"; do [[ "$object" == drill ]] && fig78_drill=1; done
-  same=0
-  [[ "$fig78_drill" == 1 && "$n" == "$trials" ]] && same=1
   for target in 0.1 0.3 0.5 0.7 0.9 0.99; do
-    if [[ ! ( "$same" == 1 && "$target" == 0.9 ) ]]; then
-      run "drill-goal-$target" --object drill --strategy rrg-goal --depth 2 --uncertainty high \
-        --target-success "$target"
-    fi
+    run "drill-goal-$target" --object drill --strategy rrg-goal --depth 2 --uncertainty high \
+      --target-success "$target"
     for depth in 1 2 3; do
-      [[ "$depth" == 2 && "$same" == 1 && ( "$target" == 0.9 || "$target" == 0.99 ) ]] && continue
       run "drill-info$depth-$target" --object drill --strategy rrg-info --depth "$depth" \
         --uncertainty high --target-success "$target"
     done
