@@ -89,9 +89,9 @@ read -r -a objects <<< "${OBJECTS-box can cup teacup drill pitcher cooler bottle
 fig9="${FIG9:-1}"
 # the drill at high uncertainty with rrg-goal and rrg-info depth 2 at 0.9, and rrg-info
 # depth 2 at 0.99, belong to Figures 7/8 and to Figure 9: each is run once, as Figure 9's
-# when it runs (with its trials), else as Figures 7/8's. Run twice on the same seed they
-# would draw the same true poses, and the report, which pools a condition's runs, would
-# count those trials twice.
+# when it runs (with its trials), else as Figures 7/8's. Run twice on the same seed the
+# second run would only repeat the first's trials (the same true poses, counted once by
+# `manip analyse`), at the cost of the time.
 shared() { [[ "$fig9" == 1 && "$1" == drill && "$2" == high ]]; }
 for object in "${objects[@]}"; do
   for level in low high; do

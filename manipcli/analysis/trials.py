@@ -31,6 +31,10 @@ class Group:
     label: dict[str, Any]
     trials: list[dict[str, Any]] = field(default_factory=list)  # flat records
     runs: list[str] = field(default_factory=list)
+    #: run → (the run whose trials it repeats, how many): a trial is drawn from its run's
+    #: seed and its index alone, so two runs of one condition on one seed hold the same
+    #: trials, and each is counted once
+    repeats: dict[str, tuple[str, int]] = field(default_factory=dict)
 
     def name(self, keys: list[str] | None = None) -> str:
         keys = list(self.label) if keys is None else keys
@@ -231,7 +235,7 @@ class TrialKind(Kind):
         candidates = (
             list(options.by) if options.by else [*self.conditions, *self.varying_config(runs)]
         )
-        rows: list[tuple[dict[str, Any], dict[str, Any], str]] = []
+        rows: list[tuple[dict[str, Any], dict[str, Any], str, tuple[int, int]]] = []
         for lr in runs:
             flats = lr.flat_trials()
             # resolve each key once per run: a trial field's full name, else a run parameter
@@ -245,14 +249,14 @@ class TrialKind(Kind):
                 found, value = self._run_condition(lr.params, key)
                 if found:
                     in_run[key] = value
-            for flat in flats:
+            for flat, index in zip(flats, lr.indices, strict=True):
                 label = {}
                 for key in candidates:
                     if key in in_trial and in_trial[key] in flat:
                         label[key] = flat[in_trial[key]]
                     elif key in in_run:
                         label[key] = in_run[key]
-                rows.append((label, flat, lr.name))
+                rows.append((label, flat, lr.name, (lr.run.seed, index)))
         present = [k for k in candidates if any(k in r[0] for r in rows)]
         missing = [k for k in options.by if k not in present]
         if missing and rows:
@@ -268,14 +272,20 @@ class TrialKind(Kind):
         if not keys:  # one condition: label it with what it is
             keys, common = present, {}
         groups: dict[tuple, Group] = {}
-        for label, flat, run_name in rows:
+        first: dict[tuple, str] = {}  # (group, seed, trial index) → the run that has it
+        for label, flat, run_name, draw in rows:
             key = tuple(_hashable(label.get(k)) for k in keys)
             g = groups.get(key)
             if g is None:
                 g = groups[key] = Group({k: label.get(k) for k in keys})
-            g.trials.append(flat)
             if run_name not in g.runs:
                 g.runs.append(run_name)
+            earlier = first.setdefault((key, *draw), run_name)
+            if earlier != run_name:
+                _, count = g.repeats.get(run_name, (earlier, 0))
+                g.repeats[run_name] = (earlier, count + 1)
+                continue
+            g.trials.append(flat)
         ordered = sorted(groups.values(), key=lambda g: [str(_hashable(g.label[k])) for k in keys])
         return ordered, common, keys
 
@@ -312,6 +322,12 @@ class TrialKind(Kind):
         section.data["groups"] = [
             self.group_stats(g, success, failure, actions, timings, options) for g in groups
         ]
+        section.notes.extend(
+            f"{name}: {count} trials repeat {earlier}'s (same condition, seed and trial "
+            f"indices): counted once"
+            for g in groups
+            for name, (earlier, count) in g.repeats.items()
+        )
         if common:
             section.notes.append(
                 "common to all trials: "
@@ -336,6 +352,7 @@ class TrialKind(Kind):
             "name": g.name(),
             "runs": g.runs,
             "trials": len(g.trials),
+            "repeated": sum(count for _, count in g.repeats.values()),
         }
         if success:
             outcomes = [_as_bool(t.get(success)) for t in g.trials]
