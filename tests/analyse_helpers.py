@@ -123,11 +123,13 @@ def tactile_run(
     depth: int | None = None,
     actions: list[int] | None = None,
     trials: int | None = None,
+    extra_argv: tuple[str, ...] = (),
 ) -> Path:
     """A simulate-tactile-like run: trials with success, actions, selection times, beliefs.
 
     ``depth``: the strategy's lookahead depth (its ``strategy_config``, as rrg-info has);
-    ``actions``: each trial's number of actions (default: drawn, 1 for open-loop)."""
+    ``actions``: each trial's number of actions (default: drawn, 1 for open-loop);
+    ``extra_argv``: more options on its recorded command line."""
     rng = np.random.default_rng(seed)
     config = {
         "seed": seed,
@@ -137,7 +139,7 @@ def tactile_run(
         },
         "runs": {"dir": "runs"},
     }
-    argv = ["--object", obj, "--strategy", strategy, "--uncertainty", uncertainty]
+    argv = ["--object", obj, "--strategy", strategy, "--uncertainty", uncertainty, *extra_argv]
     w = writer(folder, "simulate-tactile", argv, config, seed)
     t = 1_800_000_000_000_000_000
     for i, ok in enumerate(outcomes):

@@ -93,20 +93,23 @@ def test_strategies_compared_with_actions_timings_failures_and_beliefs(tmp_path)
     )
 
 
-def test_runs_of_one_condition_on_one_seed_count_each_trial_once(tmp_path):
-    # a trial is drawn from (seed, index) alone: a run redone longer on the same seed
-    # repeats the shorter one's trials, and pooling both would count them twice
+def test_runs_of_one_command_on_one_seed_count_each_trial_once(tmp_path):
+    # a trial is drawn from its run's command, seed and index: the same command redone
+    # with more trials (on more workers) repeats the shorter run's, and pooling both would
+    # count them twice
     runs = tmp_path / "runs"
     outcomes = [True] * 8 + [False] * 4
     short = tactile_run(runs, "rrg-goal", outcomes[:6], seed=2)
-    longer = tactile_run(runs, "rrg-goal", outcomes, seed=2)
+    longer = tactile_run(runs, "rrg-goal", outcomes, seed=2, extra_argv=("--workers", "2"))
     tactile_run(runs, "rrg-goal", [False] * 3, seed=3)
     tactile_run(runs, "open-loop", [True] * 6, seed=2)  # another condition: not a repeat
+    # an option that is no condition key but changes the trials: pooled, not a repeat
+    tactile_run(runs, "rrg-goal", [False] * 2, seed=2, extra_argv=("--max-actions", "3"))
     (section,) = analyse(load_runs([str(runs)]), Options())
     ol, rg = section.data["groups"]
-    assert (rg["n"], rg["successes"], rg["repeated"]) == (15, 8, 6)
+    assert (rg["n"], rg["successes"], rg["repeated"]) == (17, 8, 6)
     assert (ol["n"], ol["repeated"]) == (6, 0)
-    assert len(rg["runs"]) == 3
+    assert len(rg["runs"]) == 4
     assert f"{longer.name}: 6 trials repeat {short.name}'s" in " ".join(section.notes)
 
 

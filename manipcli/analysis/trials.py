@@ -18,7 +18,7 @@ from typing import Any
 
 from manipcli.analysis import plots, stats
 from manipcli.analysis.kinds import Kind, register
-from manipcli.analysis.load import LoadedRun, _lookup, _resolve, flatten
+from manipcli.analysis.load import LoadedRun, _lookup, _resolve, argv_options, flatten
 from manipcli.analysis.results import Figure, Options, Section, Table
 
 MAX_COMPARISONS = 60
@@ -32,13 +32,40 @@ class Group:
     trials: list[dict[str, Any]] = field(default_factory=list)  # flat records
     runs: list[str] = field(default_factory=list)
     #: run → (the run whose trials it repeats, how many): a trial is drawn from its run's
-    #: seed and its index alone, so two runs of one condition on one seed hold the same
-    #: trials, and each is counted once
+    #: seed and its index, so two runs of one command (``draw_identity``) on one seed hold
+    #: the same trials, and each is counted once
     repeats: dict[str, tuple[str, int]] = field(default_factory=dict)
 
     def name(self, keys: list[str] | None = None) -> str:
         keys = list(self.label) if keys is None else keys
         return ", ".join(f"{k}={_fmt_value(self.label[k])}" for k in keys) or "all"
+
+
+#: command-line options that change how a run is carried out or kept, never what its
+#: trials draw or do (``--seed`` is compared as the run's seed, ``--set`` and ``--config``
+#: through the resolved config)
+NOT_DRAWING = {
+    "trials", "workers", "executor", "scheduler", "runs_dir", "json", "quiet", "verbose",
+    "seed", "set", "config",
+}  # fmt: skip
+
+
+def draw_identity(lr: LoadedRun) -> str:
+    """What a run's trials are drawn from besides their seed and index: its command, its
+    positionals and options (less ``NOT_DRAWING``), its resolved config (less the runs'
+    folder, the executor, the number of trials) and manip's version. Two runs that share it
+    and their seed hold the same trial at each index."""
+    options, positionals = argv_options(list(lr.run.argv))
+    options = {k: v for k, v in options.items() if k not in NOT_DRAWING}
+    config = {
+        k: v
+        for k, v in flatten(lr.run.config or {}).items()
+        if not k.startswith(("seed", "runs.", "executor.", "analyse."))
+        and k.rsplit(".", 1)[-1] != "trials"
+    }
+    version = lr.run.versions.get("manip", "?")
+    parts = [lr.run.command, positionals, options, config, version]
+    return json.dumps(parts, sort_keys=True, default=str)
 
 
 def _fmt_value(value: Any) -> str:
@@ -235,9 +262,10 @@ class TrialKind(Kind):
         candidates = (
             list(options.by) if options.by else [*self.conditions, *self.varying_config(runs)]
         )
-        rows: list[tuple[dict[str, Any], dict[str, Any], str, tuple[int, int]]] = []
+        rows: list[tuple[dict[str, Any], dict[str, Any], str, tuple[str, int, int]]] = []
         for lr in runs:
             flats = lr.flat_trials()
+            identity = draw_identity(lr)
             # resolve each key once per run: a trial field's full name, else a run parameter
             fields = set().union(*flats) if flats else set()
             in_trial: dict[str, str] = {}
@@ -256,7 +284,7 @@ class TrialKind(Kind):
                         label[key] = flat[in_trial[key]]
                     elif key in in_run:
                         label[key] = in_run[key]
-                rows.append((label, flat, lr.name, (lr.run.seed, index)))
+                rows.append((label, flat, lr.name, (identity, lr.run.seed, index)))
         present = [k for k in candidates if any(k in r[0] for r in rows)]
         missing = [k for k in options.by if k not in present]
         if missing and rows:
@@ -272,7 +300,7 @@ class TrialKind(Kind):
         if not keys:  # one condition: label it with what it is
             keys, common = present, {}
         groups: dict[tuple, Group] = {}
-        first: dict[tuple, str] = {}  # (group, seed, trial index) → the run that has it
+        first: dict[tuple, str] = {}  # (group, identity, seed, index) → the run that has it
         for label, flat, run_name, draw in rows:
             key = tuple(_hashable(label.get(k)) for k in keys)
             g = groups.get(key)
@@ -323,8 +351,8 @@ class TrialKind(Kind):
             self.group_stats(g, success, failure, actions, timings, options) for g in groups
         ]
         section.notes.extend(
-            f"{name}: {count} trials repeat {earlier}'s (same condition, seed and trial "
-            f"indices): counted once"
+            f"{name}: {count} trials repeat {earlier}'s (the same command and seed, "
+            f"the same trial indices): counted once"
             for g in groups
             for name, (earlier, count) in g.repeats.items()
         )
