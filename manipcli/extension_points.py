@@ -114,6 +114,18 @@ class Hand(ABC):
     def encoders(self, world: World, state: HandState) -> np.ndarray:
         """(len(finger_joints),) float: finger joint positions as the encoders read them."""
 
+    def with_noise(
+        self, q: np.ndarray, sigma: float, rng: np.random.Generator | None = None
+    ) -> np.ndarray:
+        """``q`` as an encoder reads it: plus N(0, sigma²) noise drawn from ``rng``, else
+        from the hand's own ``rng`` attribute (``q`` itself when ``sigma`` is 0)."""
+        if sigma <= 0:
+            return q
+        gen = rng if rng is not None else getattr(self, "rng", None)
+        if gen is None:
+            raise ValueError(f"{self.name}: encoder noise > 0 needs an rng")
+        return q + gen.normal(0.0, sigma, size=np.shape(q))
+
     def pose(self, world: World, state: HandState) -> np.ndarray:
         """(4, 4) pose of the hand frame in the world (proprioception)."""
         return world.body_pose(state.body)

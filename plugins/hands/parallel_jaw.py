@@ -132,13 +132,7 @@ class ParallelJawHand(Hand):
     ) -> np.ndarray:
         """(2,) float finger positions (m), with ``encoder_noise`` from ``rng`` (or the hand's)."""
         q = world.joint_positions(state.body, state.data["joints"])
-        sigma = self.config.encoder_noise
-        if sigma > 0:
-            gen = rng if rng is not None else self.rng
-            if gen is None:
-                raise ValueError("parallel-jaw: encoder_noise > 0 needs an rng")
-            q = q + gen.normal(0.0, sigma, size=q.shape)
-        return q
+        return self.with_noise(q, self.config.encoder_noise, rng)
 
     def opening(self, world: Any, state: HandState) -> float:
         """Gap between the fingers' inner faces (m), from the true joint positions."""

@@ -235,13 +235,7 @@ class SimpleHand(Hand):
     ) -> np.ndarray:
         """(3,) float proximal joint angles (rad) of F1, F2, F3, with ``encoder_noise``."""
         q = world.joint_positions(state.body, state.data["prox"])
-        sigma = self.config.encoder_noise
-        if sigma > 0:
-            gen = rng if rng is not None else self.rng
-            if gen is None:
-                raise ValueError("simple-hand: encoder_noise > 0 needs an rng")
-            q = q + gen.normal(0.0, sigma, size=q.shape)
-        return q
+        return self.with_noise(q, self.config.encoder_noise, rng)
 
     def describe(self) -> dict[str, Any]:
         out = super().describe()
